@@ -1,0 +1,3 @@
+from fcg.cli import main
+
+main()

@@ -1,0 +1,497 @@
+"""Typed experiment configuration: one pydantic model per concern, presets as YAML, dotted overrides.
+
+Every model forbids unknown keys, so a typo is an error that names the key, the value and the
+closest valid key instead of a silently ignored setting. Defaults are the paper's values
+(SPEC.md) unless a comment says otherwise; presets in ``presets/*.yaml`` change only what differs.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from fcg.errors import ConfigError
+
+CATEGORIES = ("drill", "spray_bottle", "mug")
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys and silent type coercions are errors."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+# --------------------------------------------------------------------------- dataset
+
+
+class CoacdConfig(Section):
+    """CoACD convex decomposition (dataset_tools.decompose)."""
+
+    threshold: float = Field(0.05, gt=0, le=1, description="concavity threshold; lower = more hulls")
+    max_convex_hull: int = Field(8, ge=1, le=64, description="upper bound on hulls CoACD may return")
+    preprocess_resolution: int = Field(50, ge=10, le=200)
+    resolution: int = Field(2000, ge=100, le=10000)
+    mcts_iterations: int = Field(100, ge=10, le=1000)
+    seed: int = 0
+    timeout_s: float = Field(180.0, gt=0, description="per mesh, in its own subprocess")
+
+
+class CollisionConfig(Section):
+    """The batchable collision form the env uses: every object has the same number of hulls with
+    the same vertex count (MJX specialises collision per mesh shape; NOTES.md)."""
+
+    hulls_per_object: int = Field(4, ge=1, le=16)
+    vertices_per_hull: int = Field(16, ge=8, le=64)
+
+
+class SdfConfig(Section):
+    resolution: int = Field(64, ge=8, le=256, description="voxels along the longest box side")
+    padding: float = Field(0.03, ge=0, le=0.5, description="metres added around the bounding box")
+
+
+class DatasetConfig(Section):
+    name: str = "builtin"
+    root: str | None = Field(None, description="dataset folder; default $FCG_HOME/datasets/<name>")
+    categories: list[Literal["drill", "spray_bottle", "mug"]] = Field(default_factory=lambda: list(CATEGORIES))
+    instances_per_category: int = Field(13, ge=1, le=1000)
+    train_per_category: int = Field(10, ge=1, le=1000)
+    seed: int = 0
+    workers: int = Field(0, ge=0, description="parallel bake processes; 0 = number of CPUs")
+    coacd: CoacdConfig = Field(default_factory=CoacdConfig)
+    collision: CollisionConfig = Field(default_factory=CollisionConfig)
+    sdf: SdfConfig = Field(default_factory=SdfConfig)
+
+    @model_validator(mode="after")
+    def _split_fits(self) -> DatasetConfig:
+        if self.train_per_category > self.instances_per_category:
+            raise ValueError(
+                f"train_per_category ({self.train_per_category}) exceeds instances_per_category "
+                f"({self.instances_per_category})"
+            )
+        return self
+
+
+# --------------------------------------------------------------------------- robot
+
+
+class RobotConfig(Section):
+    base_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    table_height: float = Field(0.0, description="table top z in the world frame, metres")
+    arm_kp: float = Field(2000.0, gt=0, description="arm position-actuator gain, N m / rad")
+    arm_kv: float = Field(200.0, ge=0, description="arm joint damping, N m s / rad")
+    hand_kp: float = Field(5.0, gt=0)
+    hand_kv: float = Field(0.3, ge=0)
+    ik_iterations: int = Field(3, ge=1, le=50)
+    ik_damping: float = Field(0.02, gt=0)
+    hand_length: float = Field(0.2, gt=0, description="wrist to middle fingertip, metres (hp_prox)")
+
+
+# --------------------------------------------------------------------------- env
+
+
+class NoiseConfig(Section):
+    """Observation noise, redrawn every step, clipped at clip_sigma (paper: 3 mm, 5 deg, 3 sigma)."""
+
+    enabled: bool = True
+    position_sigma: float = Field(0.003, ge=0, description="metres, positions and distances")
+    rotation_sigma_deg: float = Field(5.0, ge=0)
+    clip_sigma: float = Field(3.0, gt=0)
+
+
+MASS_MEAN = {"drill": 1.4, "spray_bottle": 0.5, "mug": 0.3}
+MASS_STD = {"drill": 0.2, "spray_bottle": 0.15, "mug": 0.07}
+
+
+class MassConfig(Section):
+    """Per-category object mass N(mean, std) in kg, redrawn every episode, clipped at clip_sigma."""
+
+    mean: dict[str, float] = Field(default_factory=lambda: dict(MASS_MEAN))
+    std: dict[str, float] = Field(default_factory=lambda: dict(MASS_STD))
+    clip_sigma: float = Field(3.0, gt=0)
+
+    @field_validator("mean", "std")
+    @classmethod
+    def _complete(cls, v: dict[str, float], info) -> dict[str, float]:
+        for key in v:
+            _require_known(key, CATEGORIES, f"env.mass.{info.field_name}")
+        return {**(MASS_MEAN if info.field_name == "mean" else MASS_STD), **v}
+
+    @model_validator(mode="after")
+    def _positive_masses(self) -> MassConfig:
+        for cat, mean in self.mean.items():
+            lo = mean - self.clip_sigma * self.std.get(cat, 0.0)
+            if lo <= 0:
+                raise ValueError(f"mass of {cat} can reach {lo:.3f} kg <= 0 (mean {mean}, clip)")
+        return self
+
+
+class InitConfig(Section):
+    """Initial object rotations and placement (paper: 20/40/40 upright/left/right)."""
+
+    p_upright: float = Field(0.2, ge=0, le=1)
+    p_left: float = Field(0.4, ge=0, le=1)
+    p_right: float = Field(0.4, ge=0, le=1)
+    min_bbox_in_workspace: float = Field(0.75, ge=0, le=1)
+    workspace_min: tuple[float, float] = (0.35, -0.35)
+    workspace_max: tuple[float, float] = (0.85, 0.35)
+    hand_height: tuple[float, float] = Field((0.25, 0.45), description="hand start z range above table")
+
+    @model_validator(mode="after")
+    def _probabilities(self) -> InitConfig:
+        total = self.p_upright + self.p_left + self.p_right
+        if not math.isclose(total, 1.0, abs_tol=1e-6):
+            raise ValueError(f"p_upright + p_left + p_right must be 1, got {total}")
+        return self
+
+
+class EnvConfig(Section):
+    representation: Literal["explicit", "constraint"] = "explicit"
+    split: Literal["train", "test", "all"] = "train"
+    control_dt: float = Field(1 / 30, gt=0, description="policy period, s (paper: 30 Hz)")
+    substeps: int = Field(4, ge=1, le=64, description="physics steps per control step (dt 1/120)")
+    episode_steps: int = Field(200, ge=1, le=100000)
+    solver_iterations: int = Field(5, ge=1, le=100)
+    ls_iterations: int = Field(8, ge=1, le=100)
+    max_geom_pairs: int = Field(-1, ge=-1, description="MJX contact cap per collision type; -1 = none")
+    max_contact_points: int = Field(-1, ge=-1)
+    fall_height: float = Field(-0.05, description="object below table top by this much = fell off")
+    noise: NoiseConfig = Field(default_factory=NoiseConfig)
+    mass: MassConfig = Field(default_factory=MassConfig)
+    init: InitConfig = Field(default_factory=InitConfig)
+    privileged_critic: bool = Field(True, description="critic sees the noise-free state")
+
+
+# --------------------------------------------------------------------------- reward
+
+REWARD_TERMS = (
+    "r_hp", "r_hr", "r_hj", "r_ip", "r_reach", "r_hold", "r_orient", "r_MP", "r_lift", "r_T",
+)  # fmt: skip
+
+
+DEFAULT_SCALES = {
+    "r_hp": 1.0, "r_hr": 1.0, "r_hj": 1.0, "r_ip": 1.0, "r_reach": 1.0, "r_hold": 25.0,
+    "r_orient": 500.0, "r_MP": 1.0, "r_lift": 1.0, "r_T": 5000.0,
+}  # fmt: skip
+
+
+class RewardConfig(Section):
+    """Scales of every reward term (paper: r_T 5000, r_orient 500, r_hold 25, the rest 1) and the
+    constants they use. A term listed in ``disabled`` contributes nothing (ablations)."""
+
+    scales: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SCALES))
+    disabled: list[str] = Field(default_factory=list)
+    v_hand_linear: float = Field(1.0, gt=0, description="m/s, hand linear speed limit")
+    v_hand_angular: float = Field(math.pi, gt=0, description="rad/s")
+    v_finger: float = Field(math.pi, gt=0, description="rad/s, actuated finger joints")
+    v_fingertip_rel: float = Field(1.0, gt=0, description="m/s, index tip relative to the hand")
+    hr_prox: float = Field(1.0, gt=0, description="rad, rotation proximity of lambda")
+    hold_rho: float = Field(0.01, ge=0, description="m, sphere radius rho of r_hold")
+    threshold_position: float = Field(0.01, gt=0, description="T_p, m")
+    threshold_rotation: float = Field(0.15, gt=0, description="T_r, rad")
+    threshold_joints: float = Field(0.1, gt=0, description="T_j, rad")
+    lift_offset: float = Field(0.15, gt=0, description="z_offset of r_lift and r_T, m")
+
+    @field_validator("scales")
+    @classmethod
+    def _known_scale_terms(cls, v: dict[str, float]) -> dict[str, float]:
+        for key in v:
+            _require_known(key, REWARD_TERMS, "reward.scales")
+        return {**DEFAULT_SCALES, **v}  # a partial mapping changes only the terms it names
+
+    @field_validator("disabled")
+    @classmethod
+    def _known_disabled_terms(cls, v: list[str]) -> list[str]:
+        for key in v:
+            _require_known(key, REWARD_TERMS + ("r_man",), "reward.disabled")
+        return v
+
+
+# --------------------------------------------------------------------------- curriculum
+
+
+class StageConfig(Section):
+    name: str
+    placement: Literal["near", "far", "full"] = Field(
+        description="near: upright, nominal, close to the hand; far: upright, hand further away; "
+        "full: the paper's rotation and placement distribution"
+    )
+    lift_required: bool = False
+    disabled_terms: list[str] = Field(default_factory=list)
+    advance_success: float = Field(0.5, ge=0, le=1, description="every instance must reach this")
+    min_episodes_per_instance: int = Field(20, ge=1, description="statistics needed before advancing")
+
+
+class CurriculumConfig(Section):
+    enabled: bool = True
+    stages: list[StageConfig] = Field(
+        default_factory=lambda: [
+            StageConfig(name="nominal", placement="near", disabled_terms=["r_man"]),
+            StageConfig(name="full", placement="full"),
+        ]
+    )
+    window_episodes: int = Field(200, ge=1, description="recent episodes per instance in the statistic")
+
+
+# --------------------------------------------------------------------------- PPO
+
+
+class PPOConfig(Section):
+    """Defaults follow rl_games' settings used by Mosbach et al. 2022 (the paper's base), where the
+    paper is silent; network and gamma are the paper's."""
+
+    num_envs: int = Field(16384, ge=1, le=1 << 20)
+    rollout_steps: int = Field(16, ge=1, le=4096, description="steps per env per update (horizon)")
+    total_env_steps: int = Field(2_000_000_000, ge=1)
+    num_minibatches: int = Field(8, ge=1)
+    update_epochs: int = Field(5, ge=1, le=100)
+    learning_rate: float = Field(3e-4, gt=0, le=1)
+    lr_schedule: Literal["constant", "linear", "adaptive"] = "adaptive"
+    kl_target: float = Field(0.016, gt=0, description="adaptive schedule target KL")
+    gamma: float = Field(0.95, gt=0, le=1)
+    gae_lambda: float = Field(0.95, ge=0, le=1)
+    clip_eps: float = Field(0.2, gt=0, le=1)
+    value_coef: float = Field(1.0, ge=0)
+    value_clip: bool = True
+    entropy_coef: float = Field(0.0, ge=0)
+    max_grad_norm: float = Field(1.0, gt=0)
+    reward_scale: float = Field(0.01, gt=0, description="rewards are multiplied by this for learning")
+    hidden_sizes: list[int] = Field(default_factory=lambda: [512, 256, 128])
+    activation: Literal["elu", "relu", "tanh"] = "elu"
+    init_log_std: float = Field(0.0, le=2)
+    normalize_observations: bool = True
+
+    @model_validator(mode="after")
+    def _batch_divides(self) -> PPOConfig:
+        batch = self.num_envs * self.rollout_steps
+        if batch % self.num_minibatches:
+            raise ValueError(
+                f"num_envs * rollout_steps ({batch}) is not divisible by num_minibatches "
+                f"({self.num_minibatches})"
+            )
+        return self
+
+
+# --------------------------------------------------------------------------- eval / logging
+
+
+class EvalConfig(Section):
+    attempts: int = Field(100, ge=1, le=100000, description="attempts per object")
+    episode_steps: int = Field(300, ge=1, description="paper: 300 steps (10 s)")
+    split: Literal["train", "test", "all"] = "all"
+    close_steps: int = Field(30, ge=1, description="explicit: steps to close the hand after pre-grasp")
+    lift_steps: int = Field(45, ge=1, description="explicit: steps to lift after closing")
+    lift_height: float = Field(0.15, gt=0, description="explicit: lift to confirm the grasp, m")
+    record_rollouts: int = Field(3, ge=0, description="episodes written to MCAP per eval")
+    num_envs: int = Field(1024, ge=1)
+
+
+class LoggingConfig(Section):
+    runs_root: str = "runs"
+    log_every_updates: int = Field(10, ge=1)
+    checkpoint_every_min: float = Field(5.0, gt=0)
+    keep_checkpoints: int = Field(3, ge=1)
+    tensorboard: bool = True
+
+
+class Config(Section):
+    """The whole experiment. ``preset`` records where the defaults came from."""
+
+    preset: str = "default"
+    seed: int = 0
+    dataset: DatasetConfig = Field(default_factory=DatasetConfig)
+    robot: RobotConfig = Field(default_factory=RobotConfig)
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    reward: RewardConfig = Field(default_factory=RewardConfig)
+    curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
+    ppo: PPOConfig = Field(default_factory=PPOConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+    logging: LoggingConfig = Field(default_factory=LoggingConfig)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _require_known(key: str, valid: tuple[str, ...] | list[str], where: str) -> None:
+    if key not in valid:
+        raise ValueError(f"unknown key '{where}.{key}'{_closest_hint(key, valid, where + '.')}")
+
+
+def _closest_hint(key: str, valid, prefix: str = "") -> str:
+    """' (closest valid key: 'ppo.num_envs')' for a typo, else the list of valid keys."""
+    match = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.4)
+    if match:
+        return f" (closest valid key: '{prefix}{match[0]}')"
+    return f" (valid keys: {', '.join(sorted(valid))})"
+
+
+def preset_names() -> list[str]:
+    folder = resources.files("fcg") / "presets"
+    return sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def load_preset_dict(name: str) -> dict[str, Any]:
+    """The preset's YAML as a dict (only the keys it changes from the defaults)."""
+    names = preset_names()
+    if name not in names:
+        raise ConfigError(f"unknown preset '{name}'{_closest_hint(name, names)}")
+    text = (resources.files("fcg") / "presets" / f"{name}.yaml").read_text()
+    return _parse_yaml(text, f"preset {name}")
+
+
+def _parse_yaml(text: str, source: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``'ppo.num_envs=4096'`` -> ``(['ppo', 'num_envs'], 4096)``; the value is read as YAML."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"override '{text}': expected KEY=VALUE, e.g. ppo.num_envs=4096")
+    if any(not part for part in key.split(".")):
+        raise ConfigError(f"override '{text}': empty part in key '{key}'")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.split("."), value
+
+
+def _set_dotted(data: dict[str, Any], path: list[str], value: Any, model: type[BaseModel]) -> None:
+    """Set ``data[path] = value``, checking each key against the model's fields on the way."""
+    node, current_model = data, model
+    for i, part in enumerate(path):
+        dotted = ".".join(path[: i + 1])
+        fields = current_model.model_fields if current_model is not None else None
+        if fields is not None and part not in fields:
+            prefix = ".".join(path[:i]) + "." if i else ""
+            raise ConfigError(f"unknown key '{dotted}' = {value!r}{_closest_hint(part, fields, prefix)}")
+        if i == len(path) - 1:
+            node[part] = value
+            return
+        annotation = fields[part].annotation if fields is not None else None
+        sub_model = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
+        if sub_model is None and fields is not None and annotation not in (dict,) and not _is_dict(annotation):
+            raise ConfigError(f"key '{dotted}' is a value, not a section: cannot set '{'.'.join(path)}'")
+        child = node.get(part)
+        if child is None:
+            child = {}
+        elif isinstance(child, BaseModel):
+            child = child.model_dump()
+        elif not isinstance(child, dict):
+            raise ConfigError(f"key '{dotted}' is a value, not a section: cannot set '{'.'.join(path)}'")
+        node[part] = child
+        node, current_model = child, sub_model
+
+
+def _is_dict(annotation) -> bool:
+    return getattr(annotation, "__origin__", None) is dict
+
+
+def _merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _validate(data: dict[str, Any], source: str) -> Config:
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_describe_validation_error(exc, data, source)) from None
+
+
+def _describe_validation_error(exc: ValidationError, data: dict[str, Any], source: str) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = [str(p) for p in err["loc"]]
+        dotted = ".".join(loc)
+        value = err.get("input")
+        if err["type"] == "extra_forbidden":
+            parent_model: Any = Config
+            for part in loc[:-1]:
+                field = parent_model.model_fields.get(part) if hasattr(parent_model, "model_fields") else None
+                ann = field.annotation if field else None
+                parent_model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else None
+                if parent_model is None:
+                    break
+            prefix = ".".join(loc[:-1]) + "." if len(loc) > 1 else ""
+            hint = _closest_hint(loc[-1], parent_model.model_fields, prefix) if parent_model else ""
+            lines.append(f"unknown key '{dotted}' = {value!r}{hint}")
+        else:
+            msg = err["msg"].removeprefix("Value error, ")
+            lines.append(f"bad value for '{dotted or '<root>'}' = {value!r}: {msg}")
+    return f"{source}: " + "; ".join(lines)
+
+
+def load_config(
+    preset: str = "smoke", overrides: list[str] | tuple[str, ...] = (), config_file: str | Path | None = None
+) -> Config:
+    """Resolve defaults <- preset <- config file <- ``--set`` overrides, validating at each layer."""
+    data: dict[str, Any] = {"preset": preset}
+    data = _merge(data, load_preset_dict(preset))
+    source = f"preset {preset}"
+    if config_file is not None:
+        path = Path(config_file)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+        data = _merge(data, _parse_yaml(text, str(path)))
+        source = str(path)
+    _validate(data, source)  # report preset/file errors before blaming the overrides
+    for text in overrides:
+        path_parts, value = parse_override(text)
+        _set_dotted(data, path_parts, value, Config)
+        source = f"--set {text}"
+        _validate(data, source)
+    return _validate(data, source)
+
+
+def load_config_file(path: str | Path) -> Config:
+    """A resolved ``config.yaml`` (as written into a run directory)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    return _validate(_parse_yaml(text, str(path)), str(path))
+
+
+def to_yaml(config: Config) -> str:
+    return yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False)
+
+
+def diff_configs(a: Config | dict, b: Config | dict) -> list[tuple[str, Any, Any]]:
+    """Dotted keys whose values differ: ``[(key, value_in_a, value_in_b), ...]``."""
+    da = a.model_dump(mode="json") if isinstance(a, BaseModel) else a
+    db = b.model_dump(mode="json") if isinstance(b, BaseModel) else b
+    out: list[tuple[str, Any, Any]] = []
+
+    def walk(x: Any, y: Any, prefix: str) -> None:
+        if isinstance(x, dict) and isinstance(y, dict):
+            for key in sorted(set(x) | set(y), key=str):
+                walk(x.get(key), y.get(key), f"{prefix}.{key}" if prefix else str(key))
+        elif x != y:
+            out.append((prefix, x, y))
+
+    walk(da, db, "")
+    return out

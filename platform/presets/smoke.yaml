@@ -1,0 +1,21 @@
+# Small enough for a 2-core CPU in minutes: 2 instances per category, few envs, short rollouts.
+dataset:
+  name: smoke
+  instances_per_category: 3
+  train_per_category: 2
+  sdf:
+    resolution: 32
+ppo:
+  num_envs: 64
+  rollout_steps: 16
+  num_minibatches: 4
+  update_epochs: 4
+  total_env_steps: 200000
+  hidden_sizes: [128, 64]
+eval:
+  attempts: 4
+  num_envs: 32
+  record_rollouts: 1
+logging:
+  log_every_updates: 5
+  checkpoint_every_min: 1.0

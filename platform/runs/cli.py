@@ -1,0 +1,160 @@
+"""``fcg runs ls | show | compare | rm``."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from fcg.errors import RunError
+from fcg.runs.registry import Registry, Run, is_stale
+
+app = typer.Typer(no_args_is_help=True)
+console = Console()
+
+RootOption = typer.Option("runs", "--root", envvar="FCG_RUNS", help="runs folder")
+
+
+def _duration(meta: dict) -> str:
+    try:
+        start = datetime.fromisoformat(meta["start_time"])
+        end = datetime.fromisoformat(meta["end_time"]) if meta.get("end_time") else None
+    except (KeyError, TypeError, ValueError):
+        return "-"
+    if end is None:
+        return "-"
+    seconds = int((end - start).total_seconds())
+    return f"{seconds // 3600}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
+
+
+def _summary(run: Run) -> dict:
+    """Last step and best success of a run, read from its metrics."""
+    steps, best = None, None
+    for record in run.metrics():
+        steps = record.get("step", steps)
+        for key, value in record.items():
+            if key.endswith("success") and key.count("/") <= 1 and isinstance(value, (int, float)):
+                best = value if best is None else max(best, value)
+    return {"steps": steps, "best_success": best}
+
+
+@app.command("ls")
+def ls(root: str = RootOption, group: str = typer.Option(None, help="only runs of this group")) -> None:
+    """Table of runs: id, name, tags, status, steps, best success, duration."""
+    registry = Registry(root)
+    table = Table(title=f"runs in {registry.root}")
+    for col in ("id", "name", "group", "tags", "status", "steps", "best success", "duration"):
+        table.add_column(col, overflow="fold")
+    for run in registry.list():
+        try:
+            meta = run.meta()
+        except RunError as exc:
+            table.add_row(run.id, "-", "-", "-", f"[red]broken: {exc}[/red]", "-", "-", "-")
+            continue
+        if group and meta.get("group") != group:
+            continue
+        summary = _summary(run)
+        status = meta.get("status", "?")
+        if is_stale(meta):
+            status = "stale (process gone)"
+        best = summary["best_success"]
+        table.add_row(
+            run.id, str(meta.get("name")), str(meta.get("group") or ""), ",".join(meta.get("tags", [])),
+            status, "-" if summary["steps"] is None else f"{summary['steps']:,}",
+            "-" if best is None else f"{100 * best:.1f} %", _duration(meta),
+        )  # fmt: skip
+    console.print(table)
+
+
+@app.command()
+def show(run_id: str, root: str = RootOption) -> None:
+    """Config diff against its preset, last metrics, artifacts."""
+    from fcg.config import diff_configs, load_config
+
+    run = Registry(root).get(run_id)
+    meta = run.meta()
+    console.rule(f"run {run.id}")
+    for key in ("name", "group", "tags", "status", "preset", "seed", "start_time", "end_time", "device", "command_line"):
+        console.print(f"[bold]{key}[/bold]: {meta.get(key)}")
+    code = meta.get("code", {})
+    console.print(f"[bold]code[/bold]: {code.get('commit')} {'(dirty)' if code.get('dirty') else ''}")
+    config = run.config()
+    try:
+        base = load_config(config.preset)
+        diffs = diff_configs(base, config)
+    except Exception as exc:  # the preset may have changed or vanished since
+        diffs, base = [], None
+        console.print(f"[yellow]cannot diff against preset {config.preset}: {exc}[/yellow]")
+    if base is not None:
+        table = Table(title=f"config changed from preset '{config.preset}'")
+        for col in ("key", "preset", "run"):
+            table.add_column(col)
+        for key, a, b in diffs:
+            table.add_row(key, repr(a), repr(b))
+        console.print(table if diffs else f"config equals preset '{config.preset}'")
+    records = run.metrics()
+    if records:
+        last = records[-1]
+        table = Table(title=f"last metrics (step {last.get('step'):,})")
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        for key, value in sorted(last.items()):
+            if key not in ("step", "time"):
+                table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+        console.print(table)
+    error = run.path / "error.txt"
+    if error.exists():
+        console.print("[red]error.txt:[/red]")
+        console.print(error.read_text()[-2000:])
+    console.print("[bold]artifacts[/bold]:")
+    for sub in ("checkpoints", "eval", "rollouts"):
+        files = sorted(p.name for p in (run.path / sub).glob("*")) if (run.path / sub).is_dir() else []
+        console.print(f"  {sub}/: {', '.join(files) if files else '(empty)'}")
+
+
+@app.command()
+def compare(
+    run_ids: list[str] = typer.Argument(None, help="runs to compare (ids, prefixes or names)"),
+    metric: list[str] = typer.Option(["train/success"], "--metric", "-m", help="metric key(s) to plot"),
+    group: list[str] = typer.Option([], "--group", "-g", help="add every run of this group"),
+    out: str = typer.Option(None, "--out", "-o", help="PNG path (default runs/compare-<time>.png)"),
+    root: str = RootOption,
+) -> None:
+    """PNG of metrics against steps and wall-clock (groups: mean with 95 % band) + final values."""
+    from fcg.runs.compare import final_values, plot_comparison
+
+    registry = Registry(root)
+    runs = [registry.get(r) for r in (run_ids or [])]
+    for g in group:
+        members = [r for r in registry.list() if r.meta().get("group") == g]
+        if not members:
+            raise RunError(f"no runs in group '{g}' under {registry.root}")
+        runs += [r for r in members if r.path not in {x.path for x in runs}]
+    if not runs:
+        raise RunError("nothing to compare: name runs or --group")
+    out_path = Path(out) if out else registry.root / f"compare-{datetime.now():%Y%m%d-%H%M%S}.png"
+    plot_comparison(runs, list(metric), out_path)
+    table = Table(title="final values")
+    cols = ["id", "name", "group", "step", *metric]
+    for col in cols:
+        table.add_column(col)
+    for row in final_values(runs, list(metric)):
+        table.add_row(*[f"{row[c]:.4g}" if isinstance(row[c], float) else str(row[c]) for c in cols])
+    console.print(table)
+    console.print(f"wrote {out_path}")
+
+
+@app.command()
+def rm(run_ids: list[str], yes: bool = typer.Option(False, "--yes", "-y", help="do not ask"), root: str = RootOption) -> None:
+    """Delete runs (asks unless --yes)."""
+    registry = Registry(root)
+    runs = [registry.get(r) for r in run_ids]
+    for run in runs:
+        if not yes and not typer.confirm(f"delete {run.path}?", default=False):
+            console.print(f"kept {run.id}")
+            continue
+        registry.remove(run)
+        console.print(f"deleted {run.id}")

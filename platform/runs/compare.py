@@ -1,0 +1,131 @@
+"""Compare runs: chosen metrics against env steps and wall-clock, groups as mean with a 95 % band.
+
+Runs that share a ``group`` (seeds of one variant) are resampled onto a common step grid and
+drawn as their mean with a Student-t 95 % confidence band, as in the paper's figures; ungrouped
+runs are drawn as single lines.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fcg.runs.metrics import series
+from fcg.runs.registry import Run
+
+
+def mean_confidence_interval(samples, confidence: float = 0.95, axis: int = 0):
+    """Mean and half-width of the two-sided Student-t interval along ``axis`` (n-1 dof).
+
+    With one sample the half-width is NaN (no spread can be estimated).
+    """
+    from scipy import stats
+
+    x = np.asarray(samples, dtype=np.float64)
+    n = x.shape[axis]
+    mean = x.mean(axis=axis)
+    if n < 2:
+        return mean, np.full_like(mean, np.nan)
+    sem = x.std(axis=axis, ddof=1) / math.sqrt(n)
+    return mean, sem * stats.t.ppf(0.5 + confidence / 2, n - 1)
+
+
+@dataclass
+class Curve:
+    label: str
+    steps: np.ndarray
+    wall: np.ndarray
+    mean: np.ndarray
+    half_width: np.ndarray | None  # None for a single run
+    n_runs: int
+
+
+def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve]:
+    groups: dict[str, list[tuple[Run, dict]]] = {}
+    for run in runs:
+        meta = run.meta()
+        label = meta.get("group") or f"{meta.get('name')} ({run.id[-4:]})"
+        groups.setdefault(label, []).append((run, meta))
+    curves = []
+    for label, members in groups.items():
+        data = []
+        for run, _ in members:
+            steps, walls, values = series(run.metrics(), metric)
+            if steps:
+                data.append((np.asarray(steps, float), np.asarray(walls, float), np.asarray(values, float)))
+        if not data:
+            continue
+        if len(data) == 1:
+            s, w, v = data[0]
+            curves.append(Curve(label, s, w, v, None, 1))
+            continue
+        end = min(d[0][-1] for d in data)
+        start = max(d[0][0] for d in data)
+        grid = np.linspace(start, end, points) if end > start else np.array([end])
+        vals = np.stack([np.interp(grid, s, v) for s, _, v in data])
+        walls = np.stack([np.interp(grid, s, w) for s, w, _ in data])
+        mean, half = mean_confidence_interval(vals)
+        curves.append(Curve(label, grid, walls.mean(axis=0), mean, half, len(data)))
+    return curves
+
+
+def final_values(runs: list[Run], metrics: list[str]) -> list[dict]:
+    """One row per run: id, name, group, last step, last value of each metric."""
+    rows = []
+    for run in runs:
+        meta = run.meta()
+        records = run.metrics()
+        row = {"id": run.id, "name": meta.get("name"), "group": meta.get("group"), "step": None}
+        for metric in metrics:
+            steps, _, values = series(records, metric)
+            row[metric] = values[-1] if values else None
+            if steps:
+                row["step"] = max(row["step"] or 0, steps[-1])
+        rows.append(row)
+    return rows
+
+
+def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title: str | None = None) -> Path:
+    """Write a PNG: one row per metric, columns = against env steps and against wall-clock."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    fig, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.2 * len(metrics)), squeeze=False)
+    any_data = False
+    for row, metric in enumerate(metrics):
+        curves = _group_curves(runs, metric)
+        for col, use_wall in enumerate((False, True)):
+            ax = axes[row][col]
+            for i, curve in enumerate(curves):
+                color = f"C{i % 10}"
+                x = curve.wall / 60.0 if use_wall else curve.steps
+                label = curve.label + (f" (n={curve.n_runs})" if curve.n_runs > 1 else "")
+                ax.plot(x, curve.mean, color=color, label=label, lw=1.6)
+                if curve.half_width is not None:
+                    ax.fill_between(x, curve.mean - curve.half_width, curve.mean + curve.half_width,
+                                    color=color, alpha=0.2, lw=0)  # fmt: skip
+                any_data = True
+            ax.set_xlabel("wall-clock [min]" if use_wall else "env steps")
+            ax.set_ylabel(metric)
+            ax.grid(alpha=0.3)
+            if curves and col == 0:
+                ax.legend(fontsize=8)
+    if not any_data:
+        plt.close(fig)
+        from fcg.errors import RunError
+
+        raise RunError(f"none of the runs logged any of: {', '.join(metrics)}")
+    fig.suptitle(title or "run comparison (bands: 95 % CI over runs of a group)")
+    fig.tight_layout()
+    from fcg.utils.atomic import atomic_open
+
+    with atomic_open(out, "wb") as handle:
+        fig.savefig(handle, format="png", dpi=110)
+    plt.close(fig)
+    return out
