@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -58,7 +59,9 @@ class SdfConfig(Section):
 class DatasetConfig(Section):
     name: str = "builtin"
     root: str | None = Field(None, description="dataset folder; default $FCG_HOME/datasets/<name>")
-    categories: list[Literal["drill", "spray_bottle", "mug"]] = Field(default_factory=lambda: list(CATEGORIES))
+    categories: list[Literal["drill", "spray_bottle", "mug"]] = Field(
+        default_factory=lambda: list(CATEGORIES)
+    )
     instances_per_category: int = Field(13, ge=1, le=1000)
     train_per_category: int = Field(10, ge=1, le=1000)
     seed: int = 0
@@ -356,6 +359,9 @@ def _parse_yaml(text: str, source: str) -> dict[str, Any]:
     return data
 
 
+_NUMBER_RE = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """``'ppo.num_envs=4096'`` -> ``(['ppo', 'num_envs'], 4096)``; the value is read as YAML."""
     key, sep, raw = text.partition("=")
@@ -368,6 +374,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = yaml.safe_load(raw) if raw.strip() else ""
     except yaml.YAMLError:
         value = raw
+    if isinstance(value, str) and _NUMBER_RE.fullmatch(value.strip()):
+        value = float(value)  # YAML 1.1 reads '1e-3' as a string; a number is meant
     return key.split("."), value
 
 
@@ -385,7 +393,12 @@ def _set_dotted(data: dict[str, Any], path: list[str], value: Any, model: type[B
             return
         annotation = fields[part].annotation if fields is not None else None
         sub_model = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
-        if sub_model is None and fields is not None and annotation not in (dict,) and not _is_dict(annotation):
+        if (
+            sub_model is None
+            and fields is not None
+            and annotation not in (dict,)
+            and not _is_dict(annotation)
+        ):
             raise ConfigError(f"key '{dotted}' is a value, not a section: cannot set '{'.'.join(path)}'")
         child = node.get(part)
         if child is None:

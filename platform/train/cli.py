@@ -15,7 +15,9 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def train(
         preset: str = typer.Option("smoke", "--preset", "-p", help=f"one of: {', '.join(preset_names())}"),
-        overrides: list[str] = typer.Option([], "--set", "-s", help="dotted override, e.g. ppo.num_envs=4096"),
+        overrides: list[str] = typer.Option(
+            [], "--set", "-s", help="dotted override, e.g. ppo.num_envs=4096"
+        ),
         config_file: str = typer.Option(None, "--config", help="YAML file layered over the preset"),
         dry_run: bool = typer.Option(False, "--dry-run", help="print the resolved config and exit"),
         seed: int = typer.Option(None, "--seed", help="shorthand for --set seed=N"),

@@ -1,0 +1,49 @@
+"""The user's folder names map onto one namespace without shadowing the standard library."""
+
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _run(code: str, cwd: Path) -> str:
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True, check=True, timeout=120
+    ).stdout.strip()
+
+
+def test_import_platform_from_repo_root_is_stdlib():
+    out = _run("import platform; print(platform.__file__); print(platform.system())", REPO)
+    path, system = out.splitlines()
+    assert Path(path).parent == Path(sysconfig.get_paths()["stdlib"])
+    assert system  # the real module's functions work
+
+
+def test_fcg_namespace_maps_folders(tmp_path):
+    out = _run(
+        "import fcg, fcg.config, fcg.runs.registry, fcg.dataset_tools, fcg.viewer; "
+        "print(fcg.__file__); print(fcg.dataset_tools.__file__); print(fcg.viewer.__file__)",
+        tmp_path,
+    )
+    fcg_init, ds_init, viewer_init = (Path(p) for p in out.splitlines())
+    assert fcg_init == REPO / "platform" / "__init__.py"
+    assert ds_init == REPO / "dataset_tools" / "__init__.py"
+    assert viewer_init == REPO / "viewer" / "__init__.py"
+
+
+def test_presets_ship_with_the_package():
+    from fcg.config import preset_names
+
+    assert {"smoke", "paper-explicit", "paper-constraint"} <= set(preset_names())
+
+
+def test_cli_version_and_help():
+    exe = Path(sys.executable).parent / "fcg"
+    version = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
+    assert version.returncode == 0 and version.stdout.startswith("fcg ")
+    helptext = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert helptext.returncode == 0
+    for command in ("train", "runs"):
+        assert command in helptext.stdout
