@@ -351,7 +351,10 @@ def _parse_yaml(text: str, source: str) -> dict[str, Any]:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise ConfigError(f"{source}: not valid YAML{where}: {problem}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -455,6 +458,15 @@ def _describe_validation_error(exc: ValidationError, data: dict[str, Any], sourc
     return f"{source}: " + "; ".join(lines)
 
 
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file (not UTF-8)") from None
+
+
 def load_config(
     preset: str = "smoke", overrides: list[str] | tuple[str, ...] = (), config_file: str | Path | None = None
 ) -> Config:
@@ -464,10 +476,7 @@ def load_config(
     source = f"preset {preset}"
     if config_file is not None:
         path = Path(config_file)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+        text = _read_text(path)
         data = _merge(data, _parse_yaml(text, str(path)))
         source = str(path)
     _validate(data, source)  # report preset/file errors before blaming the overrides
@@ -482,10 +491,7 @@ def load_config(
 def load_config_file(path: str | Path) -> Config:
     """A resolved ``config.yaml`` (as written into a run directory)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    text = _read_text(path)
     return _validate(_parse_yaml(text, str(path)), str(path))
 
 

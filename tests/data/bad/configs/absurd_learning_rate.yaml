@@ -1,0 +1,2 @@
+ppo:
+  learning_rate: 1000

@@ -1,0 +1,3 @@
+curriculum:
+  stages:
+    - {name: s1}

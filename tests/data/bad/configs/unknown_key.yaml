@@ -1,0 +1,2 @@
+ppo:
+  num_envz: 4096

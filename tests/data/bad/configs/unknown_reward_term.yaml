@@ -1,0 +1,3 @@
+reward:
+  scales:
+    r_hlod: 25

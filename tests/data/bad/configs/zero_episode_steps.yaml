@@ -1,0 +1,2 @@
+env:
+  episode_steps: 0
