@@ -47,3 +47,11 @@ def test_cli_version_and_help():
     assert helptext.returncode == 0
     for command in ("train", "runs"):
         assert command in helptext.stdout
+
+
+def test_cli_reference_is_current():
+    """docs/cli.md is generated from the live command tree; regenerate it when commands change."""
+    from fcg.utils.clidoc import render
+
+    current = (REPO / "docs" / "cli.md").read_text()
+    assert current == render(), "docs/cli.md is stale: run `python -m fcg.utils.clidoc > docs/cli.md`"
