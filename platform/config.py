@@ -89,7 +89,7 @@ class RobotConfig(Section):
     hand_kv: float = Field(0.3, ge=0)
     ik_iterations: int = Field(3, ge=1, le=50)
     ik_damping: float = Field(0.02, gt=0)
-    hand_length: float = Field(0.2, gt=0, description="wrist to middle fingertip, metres (hp_prox)")
+    hand_length: float = Field(0.19, gt=0, description="wrist to middle fingertip, metres (hp_prox); = fcg.robot.hand.HAND_LENGTH")
 
 
 # --------------------------------------------------------------------------- env
