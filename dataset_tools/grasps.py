@@ -1,0 +1,429 @@
+"""Grasp annotations in the object frame: one schema for both target representations.
+
+``grasps.json`` (docs/architecture.md)::
+
+    {"explicit":   {"hand_pos": [3], "hand_quat": [4], "joints": [5]},
+     "constraint": {"index_tip": [3], "hand_quat": [4]}}
+
+Quaternions are (w, x, y, z) and give the hand frame's orientation in the object frame; joints are
+the hand's 5 actuated DoF (``fcg.robot.hand.ACTUATED``). A file may hold one representation or
+both. :func:`parse_grasps` checks everything a trainer relies on and raises
+:class:`~fcg.errors.DatasetError` naming the file and the field; quaternions are normalised (sign
+chosen so that w >= 0).
+
+:func:`auto_grasps` derives both annotations of a generated instance from its functional parts:
+the hand orientation from the category's functional approach, the index fingertip target on the
+trigger (or in the mug's handle opening), and for the explicit grasp the hand position and joint
+targets from the hand's kinematics (``fcg.robot.hand``): the index fingertip on the target, the
+palm against the grip, the other digits closed until they touch the object.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import igl
+import numpy as np
+from fcg.errors import DatasetError
+from fcg.robot import hand
+from fcg.utils.atomic import write_json
+from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:
+    from fcg.dataset_tools.generators import GeneratedObject
+
+# A target this far outside the object's bounding box cannot be a grasp of that object: the palm may
+# sit up to one hand length away (it is the wrist end that is far), the index fingertip must touch.
+HAND_POS_MARGIN = hand.HAND_LENGTH
+INDEX_TIP_MARGIN = 0.03
+QUAT_MIN_NORM = 1e-6
+JOINT_TOLERANCE = 1e-6
+
+_FIELDS = {
+    "explicit": {"hand_pos": 3, "hand_quat": 4, "joints": 5},
+    "constraint": {"index_tip": 3, "hand_quat": 4},
+}
+
+Vec = tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class ExplicitGrasp:
+    hand_pos: Vec  # palm centre (site ``hand``), object frame, metres
+    hand_quat: Vec  # (w, x, y, z), hand frame in the object frame
+    joints: Vec  # 5 actuated joint targets, radians
+
+
+@dataclass(frozen=True)
+class ConstraintGrasp:
+    index_tip: Vec  # index fingertip point (site ``tip_index``), object frame
+    hand_quat: Vec
+
+
+@dataclass(frozen=True)
+class Grasps:
+    explicit: ExplicitGrasp | None = None
+    constraint: ConstraintGrasp | None = None
+
+    def to_dict(self) -> dict[str, dict[str, list[float]]]:
+        out: dict[str, dict[str, list[float]]] = {}
+        for kind in _FIELDS:
+            grasp = getattr(self, kind)
+            if grasp is not None:
+                out[kind] = {name: [float(v) for v in getattr(grasp, name)] for name in _FIELDS[kind]}
+        return out
+
+
+# --------------------------------------------------------------------------- validation and files
+
+
+def _vector(value: Any, length: int, where: str) -> np.ndarray:
+    if not isinstance(value, list | tuple | np.ndarray):
+        raise DatasetError(f"{where}: expected a list of {length} numbers, got {type(value).__name__}")
+    if len(value) != length:
+        raise DatasetError(f"{where}: expected {length} numbers, got {len(value)}")
+    if any(isinstance(v, bool) or not isinstance(v, int | float | np.number) for v in value):
+        raise DatasetError(f"{where}: every entry must be a number, got {list(value)!r}")
+    out = np.asarray(value, dtype=np.float64)
+    if not np.all(np.isfinite(out)):
+        raise DatasetError(f"{where}: non-finite value in {out.tolist()}")
+    return out
+
+
+def _quaternion(value: Any, where: str) -> Vec:
+    q = _vector(value, 4, where)
+    norm = float(np.linalg.norm(q))
+    if norm < QUAT_MIN_NORM:
+        raise DatasetError(f"{where}: quaternion {q.tolist()} has (near) zero norm")
+    q = q / norm
+    if q[0] < 0:
+        q = -q
+    return tuple(float(v) for v in q)
+
+
+def _outside_by(point: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]) -> float:
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
+    return float(np.linalg.norm(np.maximum(lo - point, 0.0) + np.maximum(point - hi, 0.0)))
+
+
+def _check_near(point: np.ndarray, bounds, margin: float, where: str) -> None:
+    if bounds is not None and (d := _outside_by(point, bounds)) > margin:
+        raise DatasetError(
+            f"{where}: {np.round(point, 4).tolist()} lies {d:.3f} m outside the object's bounding box "
+            f"(at most {margin:.3f} m allowed)"
+        )
+
+
+def parse_grasps(
+    data: Any, source: str = "<grasps>", bounds: tuple[Sequence, Sequence] | None = None
+) -> Grasps:
+    """Validate a grasps mapping. ``bounds`` (object-frame bbox min, max) enables the distance check."""
+    if not isinstance(data, Mapping):
+        raise DatasetError(
+            f"{source}: expected an object with 'explicit' and/or 'constraint', got {type(data).__name__}"
+        )
+    unknown = sorted(set(data) - set(_FIELDS))
+    if unknown:
+        raise DatasetError(f"{source}: unknown key(s) {unknown}; expected 'explicit' and/or 'constraint'")
+    if not data:
+        raise DatasetError(f"{source}: no grasp: expected 'explicit' and/or 'constraint'")
+    parsed: dict[str, Any] = {}
+    for kind, fields in _FIELDS.items():
+        if kind not in data:
+            continue
+        entry = data[kind]
+        if not isinstance(entry, Mapping):
+            raise DatasetError(f"{source}: {kind}: expected an object with {', '.join(fields)}")
+        missing = [f for f in fields if f not in entry]
+        if missing:
+            raise DatasetError(f"{source}: {kind}: missing field(s) {', '.join(missing)}")
+        extra = sorted(set(entry) - set(fields))
+        if extra:
+            raise DatasetError(f"{source}: {kind}: unknown field(s) {extra}; expected {', '.join(fields)}")
+        values: dict[str, Vec] = {}
+        for name, length in fields.items():
+            where = f"{source}: {kind}.{name}"
+            if name == "hand_quat":
+                values[name] = _quaternion(entry[name], where)
+                continue
+            vec = _vector(entry[name], length, where)
+            if name == "joints":
+                lo, hi = hand.ACTUATED_RANGE[:, 0], hand.ACTUATED_RANGE[:, 1]
+                for j, (v, a, b) in enumerate(zip(vec, lo, hi, strict=True)):
+                    if not a - JOINT_TOLERANCE <= v <= b + JOINT_TOLERANCE:
+                        raise DatasetError(
+                            f"{where}: joint {j} ({hand.ACTUATED[j]}) = {v:.4f} rad outside its range [{a:.4f}, {b:.4f}]"
+                        )
+            if name == "hand_pos":
+                _check_near(vec, bounds, HAND_POS_MARGIN, where)
+            if name == "index_tip":
+                _check_near(vec, bounds, INDEX_TIP_MARGIN, where)
+            values[name] = tuple(float(v) for v in vec)
+        parsed[kind] = (ExplicitGrasp if kind == "explicit" else ConstraintGrasp)(**values)
+    return Grasps(**parsed)
+
+
+def load_grasps(path: str | Path, bounds: tuple[Sequence, Sequence] | None = None) -> Grasps:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot read grasps: {exc.strerror or exc}") from exc
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno}") from exc
+    return parse_grasps(data, str(path), bounds)
+
+
+def save_grasps(path: str | Path, grasps: Grasps, bounds: tuple[Sequence, Sequence] | None = None) -> None:
+    """Validate, then write atomically (a crash leaves the previous file)."""
+    checked = parse_grasps(grasps.to_dict(), str(path), bounds)
+    write_json(path, checked.to_dict())
+
+
+# --------------------------------------------------------------------------- automatic annotation
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+def quat_from_frame(frame: np.ndarray) -> Vec:
+    """(w, x, y, z) of the rotation whose columns are the hand axes expressed in the object frame."""
+    q = Rotation.from_matrix(frame).as_quat(scalar_first=True)
+    return tuple(float(v) for v in (q if q[0] >= 0 else -q))
+
+
+def functional_frame(obj: GeneratedObject) -> np.ndarray:
+    """Hand axes (columns x, y, z) in the object frame for the category's functional grasp.
+
+    Drill and spray bottle: a power grasp of the grip, palm on the grip's back facing the tool tip
+    (z_hand = tool direction made perpendicular to the grip axis), thumb on the upper side
+    (y_hand = -grip_axis), so the fingers (x_hand) wrap around the grip's -y side to the trigger.
+    Mug: the palm faces along the handle axis and the fingers point from the handle towards the
+    body (x_hand = +x), thumb on top of the handle (y_hand = -z), so flexing fingers hook through
+    the opening along ``handle_axis`` (z_hand).
+    """
+    parts = obj.parts
+    if obj.category in ("drill", "spray_bottle"):
+        g = _unit(parts["grip_axis"])
+        forward = np.asarray(parts["tool_axis"], dtype=np.float64)
+        z = _unit(forward - forward.dot(g) * g)
+        y = -g
+    elif obj.category == "mug":
+        z = _unit(parts["handle_axis"])
+        towards_body = np.array([1.0, 0.0, 0.0])
+        x = _unit(towards_body - towards_body.dot(z) * z)
+        y = np.cross(z, x)
+    else:
+        raise DatasetError(f"{obj.instance_id}: no functional grasp rule for category {obj.category!r}")
+    x = np.cross(y, z)
+    return np.column_stack([x, y, z])
+
+
+def index_target(obj: GeneratedObject) -> np.ndarray:
+    """Where the index fingertip point goes: one finger radius in front of the trigger face (the
+    pad touches the face there), or the centre of the mug's handle opening."""
+    if obj.category in ("drill", "spray_bottle"):
+        press = _unit(obj.parts["trigger_press_dir"])
+        return np.asarray(obj.parts["trigger_point"], dtype=np.float64) - hand.INDEX.radius * press
+    return np.asarray(obj.parts["handle_opening_center"], dtype=np.float64)
+
+
+class _Surface:
+    """Signed distance to a closed mesh (negative inside), via libigl; any leading batch shape."""
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        flat = np.ascontiguousarray(np.reshape(points, (-1, 3)), dtype=np.float64)
+        dist = igl.signed_distance(
+            flat, self.vertices, self.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
+        )[0]
+        return dist.reshape(np.shape(points)[:-1])
+
+
+# The palm box as a grid of points on its front (palm surface) and back faces, hand frame.
+_PALM_GRID = np.array(
+    [
+        [x, y, z]
+        for x in np.linspace(-hand.PALM_HALF_SIZE[0], hand.PALM_HALF_SIZE[0], 8)
+        for y in np.linspace(-hand.PALM_HALF_SIZE[1], hand.PALM_HALF_SIZE[1], 6)
+        for z in (0.0, -2 * hand.PALM_HALF_SIZE[2])
+    ]
+)
+_CAPSULE_SAMPLES = np.linspace(0.0, 1.0, 6)
+_INDEX = hand.DIGIT_NAMES.index("index")
+PALM_CLEARANCE = 0.002  # wanted gap between palm and object
+CONTACT_TOLERANCE = 0.002  # a digit touches when within this of the surface; deeper is penetration
+ROLL_RANGE = np.radians(np.arange(-90.0, 90.1, 10.0))  # hand rotations about the functional axis
+ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
+PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
+MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
+_CLOSE_STEPS = 61  # joint values tried from open to closed (0.025 rad apart for the fingers)
+
+
+def _capsule_clearance(
+    surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints: np.ndarray, digits: Sequence[int]
+) -> np.ndarray:
+    """[..., len(digits)]: per digit, min over its two phalanges of (surface distance - radius).
+
+    ``frames`` [..., 3, 3], ``pos`` [..., 3] and ``joints`` [..., 5] broadcast against each other;
+    a negative value means the digit penetrates the object."""
+    start, end, radius = hand.phalanx_capsules(joints)  # [..., 10, 3]
+    caps = np.array([[2 * d, 2 * d + 1] for d in digits]).ravel()
+    start, end, radius = start[..., caps, :], end[..., caps, :], radius[caps]
+    pts = start[..., None, :] + _CAPSULE_SAMPLES[:, None] * (end - start)[..., None, :]  # [..., C, S, 3]
+    world = (frames[..., None, None, :, :] @ pts[..., None])[..., 0] + pos[..., None, None, :]
+    dist = surface(world) - radius[:, None]
+    return dist.reshape(*dist.shape[:-2], len(digits), -1).min(axis=-1)
+
+
+def _palm_gap(surface: _Surface, frames: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    world = (frames[..., None, :, :] @ _PALM_GRID[:, :, None])[..., 0] + pos[..., None, :]
+    return surface(world).min(axis=-1)
+
+
+def _first_contact(clearance: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Along the last axis of ``clearance`` (joint values ``grid``, increasing): the first value
+    where the digit touches, and whether it touches at all (else the last value: fully closed)."""
+    touching = clearance <= CONTACT_TOLERANCE
+    first = np.where(touching.any(axis=-1), touching.argmax(axis=-1), len(grid) - 1)
+    return grid[first], touching.any(axis=-1)
+
+
+def _rotation_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    return Rotation.from_rotvec(np.outer(angles, _unit(axis))).as_matrix()
+
+
+def functional_axis(obj: GeneratedObject) -> np.ndarray:
+    """The axis the hand may roll about without changing the grasp's function: the grip axis
+    (drill, spray bottle) or the handle axis (mug)."""
+    return _unit(obj.parts["handle_axis" if obj.category == "mug" else "grip_axis"])
+
+
+def _close_digits(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints: np.ndarray):
+    """Close middle, ring+little and thumb of N candidate hands until contact.
+
+    ``frames`` [N, 3, 3], ``pos`` [N, 3], ``joints`` [N, 5] (index set). Returns the closed joints
+    [N, 5] and contact flags [N, 3] (middle, ring_little, thumb). The thumb takes the largest of
+    7 oppositions whose open thumb does not penetrate and whose flexion reaches contact."""
+    lim = hand.ACTUATED_RANGE
+    out = joints.copy()
+    n = len(joints)
+    fine = np.linspace(0.0, 1.0, _CLOSE_STEPS)
+    contacts = np.zeros((n, 3), dtype=bool)
+    for k, (name, digits) in enumerate((("middle", [2]), ("ring_little", [3, 4]))):
+        j = hand.ACTUATED.index(name)
+        grid = lim[j, 0] + fine * (lim[j, 1] - lim[j, 0])
+        trial = np.repeat(out[:, None], len(grid), axis=1)
+        trial[..., j] = grid
+        clear = _capsule_clearance(surface, frames[:, None], pos[:, None], trial, digits).min(axis=-1)
+        out[:, j], contacts[:, k] = _first_contact(clear, grid)
+    oppositions = np.linspace(lim[0, 1], lim[0, 0], 7)
+    flexions = lim[1, 0] + fine * (lim[1, 1] - lim[1, 0])
+    trial = np.repeat(out[:, None, None], len(oppositions), axis=1).repeat(len(flexions), axis=2)
+    trial[..., 0] = oppositions[:, None]
+    trial[..., 1] = flexions
+    clear = _capsule_clearance(surface, frames[:, None, None], pos[:, None, None], trial, [0])[
+        ..., 0
+    ]  # [N, O, F]
+    flex, touched = _first_contact(clear, flexions)  # [N, O]
+    usable = touched & (clear[..., 0] >= -CONTACT_TOLERANCE)
+    choice = np.where(usable.any(axis=1), usable.argmax(axis=1), len(oppositions) - 1)
+    rows = np.arange(n)
+    out[:, 0] = np.where(usable.any(axis=1), oppositions[choice], lim[0, 0])
+    out[:, 1] = np.where(usable.any(axis=1), flex[rows, choice], lim[1, 0])
+    contacts[:, 2] = usable.any(axis=1)
+    return out, contacts
+
+
+def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]:
+    """Hand pose and joint targets with the index fingertip exactly on :func:`index_target`.
+
+    1. Scan the hand's roll about :func:`functional_axis` (from the nominal
+       :func:`functional_frame`) and the index flexion; each pair fixes the hand position (index
+       tip on the target). Candidates: palm and index not penetrating, palm within
+       ``PALM_CONTACT_BAND`` of the object.
+    2. For every candidate close the middle, ring+little and thumb until they touch
+       (:func:`_close_digits`).
+    3. Keep the candidate with the most digits in contact, then the palm closest to
+       ``PALM_CLEARANCE`` (a small penalty favours the nominal roll).
+    If no candidate has the palm near the object (the mug: the index cannot reach the opening's
+    centre with the palm on the handle), the closest feasible palm is taken. Returns the grasp and
+    a report: roll, palm gap, index tip error, contacts, worst digit clearance.
+    """
+    surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
+    target = index_target(obj)
+    lim = hand.ACTUATED_RANGE
+    i_index = hand.ACTUATED.index("index")
+    q_grid = np.linspace(lim[i_index, 0], lim[i_index, 1], 31)
+    frames = _rotation_about(functional_axis(obj), ROLL_RANGE) @ functional_frame(obj)  # [R, 3, 3]
+
+    joints = np.zeros((len(q_grid), 5))
+    joints[:, i_index] = q_grid
+    tips = hand.finger_points(joints)["tip"][:, _INDEX]  # [Q, 3]
+    pos = target - np.einsum("rij,qj->rqi", frames, tips)  # [R, Q, 3]
+    gap = _palm_gap(surface, frames[:, None], pos)
+    index_clear = _capsule_clearance(surface, frames[:, None], pos, joints, [_INDEX])[..., 0]
+    feasible = (gap >= 0.0) & (index_clear >= -CONTACT_TOLERANCE)
+    cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(ROLL_RANGE)[:, None]
+    cost = np.where(feasible, cost, np.inf)
+    near = np.argwhere(feasible & (gap <= PALM_CONTACT_BAND))
+    near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
+    if len(near) == 0:
+        near = np.array([np.unravel_index(int(np.argmin(cost)), cost.shape)])
+    r, q = near[:, 0], near[:, 1]
+    closed, contacts = _close_digits(surface, frames[r], pos[r, q], joints[q])
+    k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1)))[0])
+    frame, hand_pos, best = frames[r[k]], pos[r[k], q[k]], closed[k]
+
+    tip = frame @ hand.finger_points(best)["tip"][_INDEX] + hand_pos
+    report = {
+        "roll_deg": float(np.degrees(ROLL_RANGE[r[k]])),
+        "palm_gap": float(gap[r[k], q[k]]),
+        "index_tip_error": float(np.linalg.norm(tip - target)),
+        "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
+        "min_clearance": float(_capsule_clearance(surface, frame, hand_pos, best, range(5)).min()),
+    }
+    grasp = ExplicitGrasp(
+        hand_pos=tuple(float(v) for v in hand_pos),
+        hand_quat=quat_from_frame(frame),
+        joints=tuple(float(v) for v in best),
+    )
+    return grasp, report
+
+
+def auto_grasps(obj: GeneratedObject) -> Grasps:
+    """Both annotations of a generated instance, validated against its bounding box. The
+    constraint's orientation is the explicit grasp's, so a hand configuration meeting it exists."""
+    explicit, _ = explicit_grasp(obj)
+    constraint = ConstraintGrasp(
+        index_tip=tuple(float(v) for v in index_target(obj)), hand_quat=explicit.hand_quat
+    )
+    grasps = Grasps(explicit=explicit, constraint=constraint)
+    return parse_grasps(grasps.to_dict(), obj.instance_id, (obj.mesh.bounds[0], obj.mesh.bounds[1]))
+
+
+__all__ = [
+    "ConstraintGrasp",
+    "ExplicitGrasp",
+    "Grasps",
+    "auto_grasps",
+    "functional_axis",
+    "index_target",
+    "explicit_grasp",
+    "functional_frame",
+    "load_grasps",
+    "parse_grasps",
+    "quat_from_frame",
+    "save_grasps",
+]
