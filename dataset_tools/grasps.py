@@ -170,9 +170,11 @@ def parse_grasps(
 def load_grasps(path: str | Path, bounds: tuple[Sequence, Sequence] | None = None) -> Grasps:
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read grasps: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise DatasetError(f"{path}: not valid JSON: not UTF-8 text (byte {exc.start})") from exc
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -264,7 +266,10 @@ _CAPSULE_SAMPLES = np.linspace(0.0, 1.0, 6)
 _INDEX = hand.DIGIT_NAMES.index("index")
 PALM_CLEARANCE = 0.002  # wanted gap between palm and object
 CONTACT_TOLERANCE = 0.002  # a digit touches when within this of the surface; deeper is penetration
-ROLL_RANGE = np.radians(np.arange(-90.0, 90.1, 10.0))  # hand rotations about the functional axis
+# Hand rotations about the functional axis that keep the grasp's function: a pistol grip may roll
+# the palm from the grip's back to its side; a mug grasp keeps the thumb roughly on the handle's top.
+ROLL_LIMIT_DEG = {"drill": 90.0, "spray_bottle": 90.0, "mug": 30.0}
+ROLL_STEP_DEG = 10.0
 ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
 PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
 MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
@@ -366,7 +371,9 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
     lim = hand.ACTUATED_RANGE
     i_index = hand.ACTUATED.index("index")
     q_grid = np.linspace(lim[i_index, 0], lim[i_index, 1], 31)
-    frames = _rotation_about(functional_axis(obj), ROLL_RANGE) @ functional_frame(obj)  # [R, 3, 3]
+    limit = ROLL_LIMIT_DEG[obj.category]
+    rolls = np.radians(np.arange(-limit, limit + 1e-9, ROLL_STEP_DEG))
+    frames = _rotation_about(functional_axis(obj), rolls) @ functional_frame(obj)  # [R, 3, 3]
 
     joints = np.zeros((len(q_grid), 5))
     joints[:, i_index] = q_grid
@@ -375,12 +382,16 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
     gap = _palm_gap(surface, frames[:, None], pos)
     index_clear = _capsule_clearance(surface, frames[:, None], pos, joints, [_INDEX])[..., 0]
     feasible = (gap >= 0.0) & (index_clear >= -CONTACT_TOLERANCE)
-    cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(ROLL_RANGE)[:, None]
+    cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(rolls)[:, None]
     cost = np.where(feasible, cost, np.inf)
     near = np.argwhere(feasible & (gap <= PALM_CONTACT_BAND))
-    near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
+    if len(near) == 0:  # the palm cannot reach the object: take the closest feasible palms
+        near = np.argwhere(feasible)
     if len(near) == 0:
-        near = np.array([np.unravel_index(int(np.argmin(cost)), cost.shape)])
+        raise DatasetError(
+            f"{obj.instance_id}: no hand pose puts the index fingertip on its target without penetrating"
+        )
+    near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
     r, q = near[:, 0], near[:, 1]
     closed, contacts = _close_digits(surface, frames[r], pos[r, q], joints[q])
     k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1)))[0])
@@ -388,7 +399,7 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
 
     tip = frame @ hand.finger_points(best)["tip"][_INDEX] + hand_pos
     report = {
-        "roll_deg": float(np.degrees(ROLL_RANGE[r[k]])),
+        "roll_deg": float(np.degrees(rolls[r[k]])),
         "palm_gap": float(gap[r[k], q[k]]),
         "index_tip_error": float(np.linalg.norm(tip - target)),
         "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),

@@ -25,12 +25,14 @@ _LIGHT = np.array([0.3, -0.6, 0.75]) / np.linalg.norm([0.3, -0.6, 0.75])
 _BASE = {"drill": (0.95, 0.62, 0.15), "spray_bottle": (0.35, 0.65, 0.9), "mug": (0.8, 0.8, 0.75)}
 
 
-def _draw(ax, obj: GeneratedObject, elev: float, azim: float, half: float) -> None:
+def _draw(ax, obj: GeneratedObject, elev: float, azim: float, half: float, alpha: float = 1.0) -> None:
     mesh = obj.mesh
     tris = mesh.triangles
     shade = 0.35 + 0.65 * np.clip(mesh.face_normals @ _LIGHT, 0.0, 1.0)
     colors = np.clip(np.asarray(_BASE[obj.category])[None, :] * shade[:, None], 0, 1)
-    ax.add_collection3d(Poly3DCollection(tris, facecolors=colors, edgecolors="none", linewidths=0))
+    ax.add_collection3d(
+        Poly3DCollection(tris, facecolors=colors, edgecolors="none", linewidths=0, alpha=alpha)
+    )
     parts = obj.parts
     for key, colour in (("trigger_point", "red"), ("handle_opening_center", "red"), ("grip_center", "blue")):
         if key in parts:
@@ -81,6 +83,41 @@ def render_grid(
     plt.close(fig)
 
 
+def _draw_hand(ax, grasp) -> None:
+    """The explicit grasp's hand: phalanx capsules as thick lines, the palm outline, the wrist."""
+    from fcg.robot import hand
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_quat(grasp.hand_quat, scalar_first=True).as_matrix()
+    pos = np.asarray(grasp.hand_pos)
+    start, end, _ = hand.phalanx_capsules(np.asarray(grasp.joints))
+    for a, b in zip(start @ rot.T + pos, end @ rot.T + pos, strict=True):
+        ax.plot(*np.stack([a, b], axis=1), color="k", lw=3.5, zorder=20, solid_capstyle="round")
+    hx, hy, _ = hand.PALM_HALF_SIZE
+    outline = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0], [-hx, -hy, 0]])
+    ax.plot(*(outline @ rot.T + pos).T, color="tab:blue", lw=2, zorder=20)
+    ax.scatter(*(rot @ np.asarray(hand.WRIST_POS) + pos), color="tab:blue", s=20, zorder=21)
+
+
+def render_grasps(
+    objects: Sequence[GeneratedObject], path: str | Path, views=((20.0, -60.0), (20.0, 30.0)), dpi: int = 80
+) -> None:
+    """One row per object: its automatic explicit grasp from each view (mesh half transparent)."""
+    from fcg.dataset_tools.grasps import auto_grasps
+
+    fig = plt.figure(figsize=(3.2 * len(views), 3.2 * len(objects)))
+    for row, obj in enumerate(objects):
+        grasp = auto_grasps(obj).explicit
+        for col, (elev, azim) in enumerate(views):
+            ax = fig.add_subplot(len(objects), len(views), row * len(views) + col + 1, projection="3d")
+            _draw(ax, obj, elev, azim, 0.55 * float(np.max(obj.mesh.extents)) + 0.04, alpha=0.45)
+            _draw_hand(ax, grasp)
+    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.97, wspace=0, hspace=0.08)
+    with atomic_open(path, "wb") as handle:
+        fig.savefig(handle, format="png", dpi=dpi)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path)
@@ -90,9 +127,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--azim", type=float, default=-80.0)
     parser.add_argument("--elev", type=float, default=12.0)
     parser.add_argument("--tile", type=float, default=1.6, help="inches per tile")
+    parser.add_argument("--grasps", type=Path, help="also render the automatic explicit grasps of instance 0")
     args = parser.parse_args(argv)
     objects = [generate(c, i, args.seed) for c in args.categories for i in range(args.per_category)]
     render_grid(objects, args.out, columns=args.per_category, elev=args.elev, azim=args.azim, tile=args.tile)
+    if args.grasps:
+        render_grasps([generate(c, 0, args.seed) for c in args.categories], args.grasps)
 
 
 if __name__ == "__main__":

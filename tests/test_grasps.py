@@ -1,0 +1,233 @@
+"""Grasp schema (validation, files) and automatic grasps from the generators' functional parts."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from fcg.dataset_tools.generators import CATEGORIES, generate
+from fcg.dataset_tools.grasps import (
+    ConstraintGrasp,
+    ExplicitGrasp,
+    Grasps,
+    auto_grasps,
+    explicit_grasp,
+    functional_frame,
+    index_target,
+    load_grasps,
+    parse_grasps,
+    quat_from_frame,
+    save_grasps,
+)
+from fcg.errors import DatasetError
+from fcg.robot import hand
+from scipy.spatial.transform import Rotation
+
+GOOD = {
+    "explicit": {
+        "hand_pos": [0.0, 0.05, 0.02],
+        "hand_quat": [1.0, 0.0, 0.0, 0.0],
+        "joints": [0.5, 0.3, 1.0, 1.1, 1.2],
+    },
+    "constraint": {"index_tip": [0.03, 0.0, 0.02], "hand_quat": [0.0, 0.0, 0.0, 2.0]},
+}
+BOUNDS = ([-0.1, -0.04, -0.12], [0.1, 0.04, 0.12])
+
+
+def with_change(kind: str, field: str, value) -> dict:
+    data = json.loads(json.dumps(GOOD))
+    if value is KeyError:
+        del data[kind][field]
+    else:
+        data[kind][field] = value
+    return data
+
+
+def test_roundtrip_and_quaternion_normalisation(tmp_path):
+    path = tmp_path / "grasps.json"
+    save_grasps(path, parse_grasps(GOOD, "test", BOUNDS), BOUNDS)
+    loaded = load_grasps(path, BOUNDS)
+    assert loaded.constraint.hand_quat == (0.0, 0.0, 0.0, 1.0)
+    assert loaded.explicit.joints == (0.5, 0.3, 1.0, 1.1, 1.2)
+    assert json.loads(path.read_text()) == loaded.to_dict()
+    # Sign convention: -q is the same rotation; stored with w >= 0.
+    flipped = parse_grasps(with_change("explicit", "hand_quat", [-2.0, 0.0, 0.0, 0.0]))
+    assert flipped.explicit.hand_quat == (1.0, 0.0, 0.0, 0.0)
+
+
+def test_one_representation_alone_is_valid():
+    only = parse_grasps({"constraint": GOOD["constraint"]})
+    assert only.explicit is None and only.constraint is not None
+    assert Grasps(constraint=only.constraint).to_dict() == {
+        "constraint": {"index_tip": [0.03, 0.0, 0.02], "hand_quat": [0.0, 0.0, 0.0, 1.0]}
+    }
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (with_change("explicit", "joints", KeyError), "explicit: missing field(s) joints"),
+        (with_change("explicit", "hand_pos", [0.0, 0.1]), "explicit.hand_pos: expected 3 numbers, got 2"),
+        (
+            with_change("constraint", "index_tip", [0.0, float("nan"), 0.0]),
+            "constraint.index_tip: non-finite",
+        ),
+        (with_change("explicit", "hand_pos", [0.0, float("inf"), 0.0]), "explicit.hand_pos: non-finite"),
+        (with_change("constraint", "hand_quat", [0.0, 0.0, 1e-9, 0.0]), "constraint.hand_quat: quaternion"),
+        (
+            with_change("explicit", "joints", [0.5, 0.3, 1.6, 1.1, 1.2]),
+            "joint 2 (index) = 1.6000 rad outside",
+        ),
+        (with_change("explicit", "joints", [-0.1, 0.3, 1.0, 1.1, 1.2]), "joint 0 (thumb_opposition)"),
+        (with_change("explicit", "joints", [0.5, "a", 1.0, 1.1, 1.2]), "every entry must be a number"),
+        (with_change("explicit", "joints", [0.5, True, 1.0, 1.1, 1.2]), "every entry must be a number"),
+        (with_change("explicit", "hand_pos", "0 0 0"), "expected a list of 3 numbers, got str"),
+        (
+            with_change("constraint", "index_tip", [0.3, 0.0, 0.0]),
+            "constraint.index_tip: [0.3, 0.0, 0.0] lies 0.200 m",
+        ),
+        (with_change("explicit", "hand_pos", [0.0, 0.0, 0.5]), "lies 0.380 m outside"),
+        (with_change("explicit", "extra", 1), "explicit: unknown field(s) ['extra']"),
+        ({**GOOD, "explict": {}}, "unknown key(s) ['explict']"),
+        ({}, "no grasp"),
+        ([1, 2], "expected an object"),
+        ({"constraint": [0, 0, 0]}, "constraint: expected an object"),
+    ],
+)
+def test_bad_grasps_raise_naming_source_and_field(data, message):
+    with pytest.raises(DatasetError) as err:
+        parse_grasps(data, "objs/mug_003/grasps.json", BOUNDS)
+    assert str(err.value).startswith("objs/mug_003/grasps.json: ")
+    assert message in str(err.value)
+
+
+def test_bounds_check_tolerance_is_a_hand_length_for_the_palm():
+    inside_tolerance = with_change("explicit", "hand_pos", [0.0, 0.0, 0.12 + hand.HAND_LENGTH - 0.01])
+    parse_grasps(inside_tolerance, "t", BOUNDS)
+    parse_grasps(with_change("explicit", "hand_pos", [0.0, 0.0, 5.0]), "t")  # no bounds: no distance check
+
+
+def test_bad_files(tmp_path):
+    missing = tmp_path / "none.json"
+    with pytest.raises(DatasetError, match=f"{missing}: cannot read grasps"):
+        load_grasps(missing)
+    garbage = tmp_path / "garbage.json"
+    garbage.write_bytes(b"\x00\xffnot json")
+    with pytest.raises(DatasetError, match=f"{garbage}: not valid JSON"):
+        load_grasps(garbage)
+    truncated = tmp_path / "truncated.json"
+    truncated.write_text('{"constraint": {"index_tip": [0, 0')
+    with pytest.raises(DatasetError, match=f"{truncated}: not valid JSON"):
+        load_grasps(truncated)
+
+
+def test_save_refuses_invalid_grasps_and_keeps_the_old_file(tmp_path):
+    path = tmp_path / "grasps.json"
+    save_grasps(path, parse_grasps(GOOD))
+    before = path.read_bytes()
+    bad = Grasps(
+        explicit=ExplicitGrasp(hand_pos=(0.0, 0.0, 0.0), hand_quat=(0.0, 0.0, 0.0, 0.0), joints=(0.0,) * 5)
+    )
+    with pytest.raises(DatasetError, match=f"{path}: explicit.hand_quat"):
+        save_grasps(path, bad)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["grasps.json"]  # no temporary left behind
+
+
+def test_quat_from_frame_matches_hand_computed_rotation():
+    # 90 degrees about z: x -> y, y -> -x.
+    frame = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(
+        quat_from_frame(frame), [math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]
+    )
+
+
+@pytest.fixture(scope="module")
+def auto():
+    """Automatic grasps of two default instances per category (with the solver's report)."""
+    out = {}
+    for category in CATEGORIES:
+        for index in (0, 11):
+            obj = generate(category, index)
+            out[obj.instance_id] = (obj, auto_grasps(obj), *explicit_grasp(obj))
+    return out
+
+
+def test_functional_frames_are_rotations_with_the_right_semantics():
+    for category in CATEGORIES:
+        obj = generate(category, 1)
+        frame = functional_frame(obj)
+        np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-12)
+        assert np.linalg.det(frame) == pytest.approx(1.0)
+        thumb_side = -frame[:, 1]
+        if category == "mug":
+            assert thumb_side[2] == pytest.approx(1.0)  # thumb on top of the handle
+            np.testing.assert_allclose(
+                frame[:, 2], obj.parts["handle_axis"]
+            )  # fingers close through the hole
+        else:
+            np.testing.assert_allclose(thumb_side, obj.parts["grip_axis"])  # thumb towards the body/head
+            assert frame[:, 2][0] > 0.9  # palm facing the tool tip (behind the grip)
+
+
+def test_auto_grasps_are_valid_and_consistent(auto):
+    for iid, (obj, grasps, explicit, report) in auto.items():
+        c, e = grasps.constraint, grasps.explicit
+        assert e.joints == explicit.joints and e.hand_pos == explicit.hand_pos
+        np.testing.assert_allclose(e.hand_quat, explicit.hand_quat, atol=1e-12)
+        for q in (c.hand_quat, e.hand_quat):
+            assert np.all(np.isfinite(q)) and np.linalg.norm(q) == pytest.approx(1.0)
+        assert c.hand_quat == e.hand_quat
+        # Constraint target: one finger radius off the trigger face, or the opening centre.
+        if obj.category == "mug":
+            np.testing.assert_allclose(c.index_tip, obj.parts["handle_opening_center"])
+        else:
+            dist = np.linalg.norm(np.subtract(c.index_tip, obj.parts["trigger_point"]))
+            assert dist == pytest.approx(hand.INDEX.radius, abs=1e-9), iid
+        # Explicit: the hand's kinematics put the index fingertip exactly on that target.
+        rot = Rotation.from_quat(e.hand_quat, scalar_first=True).as_matrix()
+        tip = rot @ hand.finger_points(np.array(e.joints))["tip"][1] + np.array(e.hand_pos)
+        np.testing.assert_allclose(tip, c.index_tip, atol=1e-6)
+        assert report["index_tip_error"] < 1e-6
+        np.testing.assert_allclose(c.index_tip, index_target(obj))
+
+
+def test_auto_explicit_grasps_hold_the_object(auto):
+    for iid, (obj, _, explicit, report) in auto.items():
+        # Palm against the grip; beside the handle for a mug (the index cannot reach the opening's
+        # centre with the palm on the handle, docs/dataset-generators.md).
+        assert 0.0 <= report["palm_gap"] <= (0.04 if obj.category == "mug" else 0.006), (iid, report)
+        assert report["min_clearance"] > -0.003, (iid, report)  # no digit deeper than 3 mm
+        assert report["contacts"]["middle"] and report["contacts"]["ring_little"], (iid, report)
+        if obj.category == "drill":
+            assert report["contacts"]["thumb"], (iid, report)
+        lo, hi = hand.ACTUATED_RANGE[:, 0], hand.ACTUATED_RANGE[:, 1]
+        assert np.all(np.array(explicit.joints) >= lo) and np.all(np.array(explicit.joints) <= hi)
+        rot = Rotation.from_quat(explicit.hand_quat, scalar_first=True).as_matrix()
+        if obj.category != "mug":  # fingers wrap the grip: index, middle, ring clearly flexed
+            assert min(explicit.joints[2:]) > 0.6, (iid, explicit.joints)
+            assert rot[:, 1] @ obj.parts["grip_axis"] < -0.9  # thumb side stays towards the body/head
+        else:
+            assert -rot[:, 1] @ [0.0, 0.0, 1.0] > 0.85  # thumb side up: on top of the handle
+            assert explicit.joints[2] > 0.5  # the index hooks into the opening
+
+
+def test_constraint_grasp_schema_dataclass_is_what_parse_returns():
+    grasps = parse_grasps(GOOD)
+    assert isinstance(grasps.constraint, ConstraintGrasp) and isinstance(grasps.explicit, ExplicitGrasp)
+
+
+@pytest.mark.slow
+def test_auto_grasps_for_the_whole_default_dataset():
+    for category in CATEGORIES:
+        for index in range(13):
+            obj = generate(category, index)
+            _, report = explicit_grasp(obj)
+            assert 0.0 <= report["palm_gap"] <= (0.04 if category == "mug" else 0.006), (
+                obj.instance_id,
+                report,
+            )
+            assert report["min_clearance"] > -0.003, (obj.instance_id, report)
+            assert sum(report["contacts"].values()) >= 2, (obj.instance_id, report)
