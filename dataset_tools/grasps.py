@@ -438,3 +438,40 @@ __all__ = [
     "quat_from_frame",
     "save_grasps",
 ]
+
+
+def _main(argv: Sequence[str] | None = None) -> None:
+    """``python -m fcg.dataset_tools.grasps [--per-category N] [--seed S]``: solve the automatic
+    explicit grasps of the generated instances and print each report plus a summary per category."""
+    import argparse
+    import time
+
+    from fcg.dataset_tools.generators import CATEGORIES, generate
+
+    parser = argparse.ArgumentParser(description=_main.__doc__.splitlines()[0])
+    parser.add_argument("--per-category", type=int, default=13)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--categories", nargs="+", default=list(CATEGORIES))
+    args = parser.parse_args(argv)
+    for category in args.categories:
+        reports, seconds = [], []
+        for index in range(args.per_category):
+            obj = generate(category, index, args.seed)
+            start = time.perf_counter()
+            grasp, report = explicit_grasp(obj)
+            seconds.append(time.perf_counter() - start)
+            reports.append(report)
+            print(f"{obj.instance_id}: joints {np.round(grasp.joints, 2).tolist()} {report}")
+        gaps = np.array([r["palm_gap"] for r in reports]) * 1000
+        worst = -min(r["min_clearance"] for r in reports) * 1000
+        touching = {d: sum(r["contacts"][d] for r in reports) for d in reports[0]["contacts"]}
+        rolls = [r["roll_deg"] for r in reports]
+        print(
+            f"== {category}: palm gap {gaps.min():.1f}-{gaps.max():.1f} mm, worst penetration {worst:.1f} mm, "
+            f"in contact {touching} of {len(reports)}, roll {min(rolls):.0f}..{max(rolls):.0f} deg, "
+            f"{np.mean(seconds):.2f} s/instance (max {np.max(seconds):.2f})"
+        )
+
+
+if __name__ == "__main__":
+    _main()
