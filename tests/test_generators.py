@@ -175,3 +175,11 @@ def test_categories_have_real_spread(dataset):
     assert np.ptp(handles) > 0.3, "mug handles should range from C to D shapes"
     slants = [o.params["grip_slant_deg"] for o in dataset["drill"]]
     assert np.ptp(slants) > 6.0
+
+
+def test_preview_grid_writes_a_png(tmp_path, dataset):
+    from fcg.dataset_tools.generator_preview import render_grid
+
+    out = tmp_path / "grid.png"
+    render_grid([objs[0] for objs in dataset.values()], out, columns=3)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -20,11 +20,11 @@ HANDLE_POINTS = 15
 def _radius_profile(z: np.ndarray, height: float, r_max: float, taper: float, bulge: float) -> np.ndarray:
     """Outer radius along the height: linear taper (+ = wider at the top) plus a mid-height bulge,
     scaled so that the widest point is ``r_max``."""
-    s = z / height
-    raw = 1.0 + taper * (s - 0.5) + bulge * np.sin(np.pi * s)
-    grid = np.linspace(0.0, 1.0, 201)
-    raw_max = np.max(1.0 + taper * (grid - 0.5) + bulge * np.sin(np.pi * grid))
-    return r_max * raw / raw_max
+
+    def shape(s):
+        return 1.0 + taper * (s - 0.5) + bulge * np.sin(np.pi * s)
+
+    return r_max * shape(z / height) / np.max(shape(np.linspace(0.0, 1.0, 201)))
 
 
 def build(rng: np.random.Generator) -> Built:

@@ -44,10 +44,8 @@ def build(rng: np.random.Generator) -> Built:
     reach = float(np.clip(reach, length - 1.35 * by, length - 0.65 * by))
     p.record("head_reach_clipped", reach)
     bx = length - reach  # the bottle's back defines the rear of the bounding box
-    exponent = p.choice("section_round", (0.0, 1.0))
-    exponent = (
-        p.uniform("section_exponent", 2.0, 2.3) if exponent else p.uniform("section_exponent", 3.0, 5.0)
-    )
+    round_section = p.choice("section_round", (0.0, 1.0))
+    exponent = p.uniform("section_exponent", *((2.0, 2.3) if round_section else (3.0, 5.0)))
 
     head_h = p.uniform("head_height", 0.042, 0.058)
     head_w = min(p.uniform("head_width", 0.024, 0.034), width - 0.004)

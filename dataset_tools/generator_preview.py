@@ -1,6 +1,6 @@
 """Preview grid of generated instances (matplotlib, no display needed).
 
-``python -m fcg.dataset_tools.generators.preview OUT.png [--per-category 13] [--seed 0]`` renders
+``python -m fcg.dataset_tools.generator_preview OUT.png [--per-category 13] [--seed 0]`` renders
 every default instance in its nominal pose with its functional points marked (red: trigger point
 or handle opening, blue: grip centre, with the trigger press direction / grip axis as short lines).
 """
@@ -16,10 +16,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from fcg.dataset_tools.generators import CATEGORIES, GeneratedObject, generate  # noqa: E402
 from fcg.utils.atomic import atomic_open  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
-
-from . import CATEGORIES, GeneratedObject, generate  # noqa: E402
 
 _LIGHT = np.array([0.3, -0.6, 0.75]) / np.linalg.norm([0.3, -0.6, 0.75])
 _BASE = {"drill": (0.95, 0.62, 0.15), "spray_bottle": (0.35, 0.65, 0.9), "mug": (0.8, 0.8, 0.75)}
@@ -100,7 +99,10 @@ def _draw_hand(ax, grasp) -> None:
 
 
 def render_grasps(
-    objects: Sequence[GeneratedObject], path: str | Path, views=((20.0, -60.0), (20.0, 30.0)), dpi: int = 80
+    objects: Sequence[GeneratedObject],
+    path: str | Path,
+    views=((20.0, -60.0), (20.0, 30.0), (75.0, -90.0)),
+    dpi: int = 80,
 ) -> None:
     """One row per object: its automatic explicit grasp from each view (mesh half transparent)."""
     from fcg.dataset_tools.grasps import auto_grasps
