@@ -183,3 +183,15 @@ def test_preview_grid_writes_a_png(tmp_path, dataset):
     out = tmp_path / "grid.png"
     render_grid([objs[0] for objs in dataset.values()], out, columns=3)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_many_instances_stay_valid():
+    """Beyond the default 13: 100 instances per category over two seeds stay closed and in range."""
+    for category in CATEGORIES:
+        for seed in (1, 2):
+            for index in range(50):
+                obj = generate(category, index, seed)
+                assert obj.mesh.is_watertight and obj.mesh.volume > 0, obj.instance_id
+                for axis, (a, b) in enumerate(SIZE_RANGES[category]):
+                    assert a <= obj.mesh.extents[axis] <= b, (obj.instance_id, seed, "xyz"[axis])

@@ -102,7 +102,7 @@ def build(rng: np.random.Generator) -> Built:
 
     batt_len = p.uniform("battery_length", 0.085, 0.115)
     batt_r = p.uniform("battery_rounding", 0.005, 0.014)
-    batt_x = x_grip_bot + p.uniform("battery_offset", -0.005, 0.025)
+    batt_x = x_grip_bot + p.uniform("battery_offset", -0.015, 0.03)
     batt_x = float(np.clip(batt_x, batt_len / 2 + 0.001, length - batt_len / 2 - 0.001))
     battery = csg.rounded_box(
         (batt_x - batt_len / 2, -width / 2, 0.0), (batt_x + batt_len / 2, width / 2, batt_h), batt_r

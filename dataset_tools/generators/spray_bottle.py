@@ -92,7 +92,7 @@ def build(rng: np.random.Generator) -> Built:
     x_rear = max(-bx + 0.001, -r_cap - p.uniform("head_rear_overhang", 0.002, 0.015))
     x_block_front = r_cap + 0.008
     front_h = p.uniform("head_front_height", 0.017, 0.026)
-    front_drop = p.uniform("head_front_drop", 0.0, 0.008)  # the top slopes down towards the nozzle
+    front_drop = p.uniform("head_front_drop", 0.0, 0.015)  # the top slopes down towards the nozzle
     rear_block = csg.rounded_box(
         (x_rear, -head_w / 2, z_cap_top - 0.004), (x_block_front, head_w / 2, height), 0.006
     )
