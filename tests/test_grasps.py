@@ -231,3 +231,46 @@ def test_auto_grasps_for_the_whole_default_dataset():
             )
             assert report["min_clearance"] > -0.003, (obj.instance_id, report)
             assert sum(report["contacts"].values()) >= 2, (obj.instance_id, report)
+
+
+def test_first_contact_picks_the_first_touching_value():
+    from fcg.dataset_tools.grasps import CONTACT_TOLERANCE, _first_contact
+
+    grid = np.array([0.0, 0.5, 1.0, 1.5])
+    clear = np.array([[0.02, 0.01, CONTACT_TOLERANCE, -0.01], [0.03, 0.02, 0.01, 0.005]])
+    values, touched = _first_contact(clear, grid)
+    np.testing.assert_array_equal(values, [1.0, 1.5])  # 2nd never touches: fully closed
+    np.testing.assert_array_equal(touched, [True, False])
+
+
+def test_palm_gap_and_digit_clearance_against_an_analytic_sphere():
+    """Hand frame = object frame shifted: a sphere of radius R centred 5 cm in front of the palm."""
+    import trimesh
+    from fcg.dataset_tools.grasps import _PALM_GRID, _capsule_clearance, _palm_gap, _Surface
+
+    radius, centre = 0.03, np.array([0.0, 0.0, 0.05])
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=radius)
+    sphere.apply_translation(centre)
+    surface = _Surface(sphere.vertices, sphere.faces)
+    frame, pos = np.eye(3), np.zeros(3)
+    # Gap = min over the palm grid of (distance to the centre - R); the grid's nearest points lie
+    # 7.1 mm / 8.5 mm off the palm centre, so it is 21.2 mm rather than 20 mm.
+    expected_gap = np.min(np.linalg.norm(_PALM_GRID - centre, axis=1)) - radius
+    assert expected_gap == pytest.approx(0.02122, abs=1e-5)
+    assert _palm_gap(surface, frame, pos) == pytest.approx(expected_gap, abs=2e-4)
+    # Turning the hand over puts the palm box's back face (3 cm behind the palm) into the sphere.
+    flipped = np.diag([1.0, -1.0, -1.0])
+    expected_flipped = np.min(np.linalg.norm(_PALM_GRID @ flipped.T - centre, axis=1)) - radius
+    assert expected_flipped < 0
+    assert _palm_gap(surface, flipped, pos) == pytest.approx(expected_flipped, abs=2e-4)
+    back = np.array([0.0, 0.0, -0.1])
+    expected_back = np.min(np.linalg.norm(_PALM_GRID + back - centre, axis=1)) - radius
+    assert _palm_gap(surface, frame, back) == pytest.approx(expected_back, abs=2e-4)
+    # Straight fingers (joints 0): reference from the capsule sample points directly.
+    joints = np.zeros(5)
+    start, end, caps_r = hand.phalanx_capsules(joints)
+    samples = np.linspace(0, 1, 6)
+    pts = start[:, None] + samples[None, :, None] * (end - start)[:, None]  # [10, 6, 3]
+    expected = (np.linalg.norm(pts - centre, axis=-1) - radius - caps_r[:, None]).reshape(5, -1).min(axis=1)
+    got = _capsule_clearance(surface, frame, pos, joints, range(5))
+    np.testing.assert_allclose(got, expected, atol=2e-4)
