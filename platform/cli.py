@@ -36,10 +36,12 @@ def _root(
 
 
 def _mount() -> None:
+    from fcg.dataset_tools.cli import app as dataset_app
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
+    app.add_typer(dataset_app, name="dataset", help="Build, import, validate and inspect object datasets.")
     register_train(app)
 
 

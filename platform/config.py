@@ -38,6 +38,11 @@ class CoacdConfig(Section):
     preprocess_resolution: int = Field(50, ge=10, le=200)
     resolution: int = Field(2000, ge=100, le=10000)
     mcts_iterations: int = Field(100, ge=10, le=1000)
+    mcts_nodes: int = Field(20, ge=1, le=100, description="children per MCTS node")
+    mcts_max_depth: int = Field(3, ge=1, le=10)
+    preprocess_mode: Literal["auto", "on", "off"] = Field("auto", description="manifold remeshing first")
+    decimate: bool = Field(False, description="needed for max_ch_vertex to act (NOTES.md)")
+    max_ch_vertex: int = Field(256, ge=4, le=4096, description="vertices per hull; only with decimate")
     seed: int = 0
     timeout_s: float = Field(180.0, gt=0, description="per mesh, in its own subprocess")
 

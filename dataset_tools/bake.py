@@ -1,0 +1,387 @@
+"""Bake instances into the dataset folder: visual mesh, batchable hulls, SDF, mass, grasps, meta.
+
+Layout (docs/architecture.md): ``<root>/<category>/<instance>/{visual.obj, collision.npz, sdf.npz,
+meta.json, grasps.json}`` plus ``<root>/manifest.json``. Every instance folder is written with
+``atomic_dir``, so a crash leaves the previous version or none, never half of one.
+
+Caching, so that a re-bake with nothing changed is a no-op:
+- an instance whose ``bake_key`` (generator inputs or source mesh, code of the bake steps, the
+  config sections used) equals the one in its meta.json, and whose files still have the hashes
+  recorded there, is skipped without generating anything;
+- otherwise each artifact is reused from the old folder when its own key (mesh content, step
+  code, step config) is unchanged, and CoACD results come from a content-addressed cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from importlib import resources
+from pathlib import Path
+
+import trimesh
+from fcg.config import DatasetConfig
+from fcg.dataset_tools import collision as collision_step
+from fcg.dataset_tools.decompose import coacd_params, decompose, mesh_hash
+from fcg.dataset_tools.manifest import GRASPS, instance_dirs, read_meta, sha256_path, write_manifest
+from fcg.dataset_tools.mass import mass_properties
+from fcg.dataset_tools.paths import cache_dir, dataset_root
+from fcg.dataset_tools.sdf import compute_sdf, load_sdf, save_sdf
+from fcg.errors import DatasetError
+from fcg.utils.atomic import atomic_dir, write_bytes, write_json
+
+STEP_MODULES = {
+    "collision": ("decompose", "collision"),
+    "sdf": ("sdf",),
+    "instance": ("bake", "mass", "manifest", "decompose", "collision", "sdf"),
+}
+HASHED_ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz")  # grasps.json may be re-annotated later
+
+
+def source_hash(*modules: str) -> str:
+    """sha256 over the source of ``fcg.dataset_tools.<module>`` (a package: all its .py files)."""
+    digest = hashlib.sha256()
+    base = resources.files("fcg.dataset_tools")
+    for name in modules:
+        target = base / name
+        files = (
+            sorted(Path(str(target)).rglob("*.py")) if target.is_dir() else [Path(str(base / f"{name}.py"))]
+        )
+        for path in files:
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _key(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def settings(config: DatasetConfig) -> dict:
+    """The config the artifacts depend on; recorded in the manifest and in every bake key."""
+    return {
+        "hulls_per_object": config.collision.hulls_per_object,
+        "vertices_per_hull": config.collision.vertices_per_hull,
+        "coacd": coacd_params(config.coacd),
+        "sdf": config.sdf.model_dump(),
+    }
+
+
+def export_obj(mesh: trimesh.Trimesh) -> bytes:
+    text = trimesh.exchange.obj.export_obj(
+        mesh, include_normals=False, include_color=False, include_texture=False, digits=8, header=None
+    )
+    return text.encode()
+
+
+def read_visual(path: Path) -> trimesh.Trimesh:
+    """The instance mesh exactly as stored (vertex order kept): every artifact derives from it."""
+    return trimesh.load(path, force="mesh", process=False)
+
+
+def _json_ready(value):
+    """Plain JSON types (numpy arrays and scalars from generators become lists and numbers)."""
+    return json.loads(json.dumps(value, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
+
+
+def _artifacts_intact(folder: Path, meta: dict) -> bool:
+    recorded = meta.get("artifact_sha256", {})
+    return set(recorded) == set(HASHED_ARTIFACTS) and all(
+        (folder / name).exists() and sha256_path(folder / name) == digest for name, digest in recorded.items()
+    )
+
+
+def is_current(folder: Path, bake_key: str) -> bool:
+    """True when the instance at ``folder`` was baked with ``bake_key`` and is intact."""
+    if not (folder / "meta.json").exists():
+        return False
+    try:
+        meta = read_meta(folder)
+    except DatasetError:
+        return False
+    return meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
+
+
+def write_instance(
+    folder: Path,
+    mesh: trimesh.Trimesh,
+    meta: dict,
+    config: DatasetConfig,
+    bake_key: str,
+    write_grasps: Callable[[Path], None] | None = None,
+) -> dict:
+    """Bake one instance into ``folder`` atomically; reuse the old folder's artifacts whose keys match.
+
+    ``write_grasps(path)`` writes grasps.json; without it an existing grasps.json (an annotation)
+    is carried over.
+    """
+    previous = read_meta(folder) if (folder / "meta.json").exists() else {}
+    old_keys = previous.get("artifact_keys", {})
+    name = folder.name
+    with atomic_dir(folder) as tmp:
+        write_bytes(tmp / "visual.obj", export_obj(mesh))
+        mesh = read_visual(tmp / "visual.obj")
+        content = mesh_hash(mesh)
+        keys = {
+            "collision": _key(
+                content,
+                coacd_params(config.coacd),
+                config.collision.model_dump(),
+                source_hash(*STEP_MODULES["collision"]),
+            ),
+            "sdf": _key(content, config.sdf.model_dump(), source_hash(*STEP_MODULES["sdf"])),
+        }
+        if old_keys.get("collision") == keys["collision"] and (folder / "collision.npz").exists():
+            shutil.copy2(folder / "collision.npz", tmp / "collision.npz")
+            report = previous["collision"]
+        else:
+            started = time.perf_counter()
+            raw = decompose(mesh, config.coacd, cache=cache_dir(), name=name)
+            hulls = collision_step.batchable_hulls(
+                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull
+            )
+            collision_step.save_collision(tmp / "collision.npz", hulls)
+            report = {
+                "coacd_hulls": len(raw),
+                "coacd_vertices_per_hull": [int(len(h)) for h in raw],
+                "hulls": int(hulls.shape[0]),
+                "vertices_per_hull": int(hulls.shape[1]),
+                **collision_step.fidelity(mesh, hulls),
+                "seconds": round(time.perf_counter() - started, 2),
+            }
+        if old_keys.get("sdf") == keys["sdf"] and (folder / "sdf.npz").exists():
+            shutil.copy2(folder / "sdf.npz", tmp / "sdf.npz")
+            grid = load_sdf(tmp / "sdf.npz")
+        else:
+            grid = compute_sdf(mesh, config.sdf.resolution, config.sdf.padding)
+            save_sdf(tmp / "sdf.npz", grid)
+        if write_grasps is not None:
+            write_grasps(tmp / GRASPS)
+        elif (folder / GRASPS).exists():
+            shutil.copy2(folder / GRASPS, tmp / GRASPS)
+        full = {
+            **meta,
+            "bbox_min": mesh.bounds[0].tolist(),
+            "bbox_max": mesh.bounds[1].tolist(),
+            "faces": int(len(mesh.faces)),
+            "watertight": bool(mesh.is_watertight),
+            "mass": mass_properties(mesh, grid).to_dict(),
+            "collision": report,
+            "sdf": {
+                "shape": list(grid.sdf.shape),
+                "voxel_size": grid.voxel_size,
+                "origin": grid.origin.tolist(),
+            },
+            "bake_key": bake_key,
+            "artifact_keys": keys,
+            "artifact_sha256": {f: sha256_path(tmp / f) for f in HASHED_ARTIFACTS},
+        }
+        full = _json_ready(full)
+        write_json(tmp / "meta.json", full)
+    return full
+
+
+# --------------------------------------------------------------------------- generated instances
+
+
+def generated_key(category: str, index: int, split: str, config: DatasetConfig) -> str:
+    return _key("generated", category, index, config.seed, split, source_hash("generators"),
+                source_hash(*STEP_MODULES["instance"]), settings(config))  # fmt: skip
+
+
+def split_of(index: int, config: DatasetConfig) -> str:
+    return "train" if index < config.train_per_category else "test"
+
+
+def bake_generated(category: str, index: int, config_json: str, root: str) -> dict:
+    """Generate and bake one instance (runs in a worker process)."""
+    from fcg.dataset_tools.generators import generate
+    from fcg.dataset_tools.grasps import auto_grasps, save_grasps
+
+    config = DatasetConfig.model_validate_json(config_json)
+    started = time.perf_counter()
+    obj = generate(category, index, seed=config.seed)
+    split = split_of(index, config)
+    meta = {
+        "id": obj.instance_id,
+        "category": category,
+        "split": split,
+        "source": "generated",
+        "generator": {"index": index, "seed": config.seed, "params": obj.params},
+        "source_sha256": mesh_hash(obj.mesh),
+        "parts": obj.parts,
+    }
+    grasps = auto_grasps(obj)
+    full = write_instance(
+        Path(root) / category / obj.instance_id, obj.mesh, meta, config,
+        generated_key(category, index, split, config), lambda path: save_grasps(path, grasps),
+    )  # fmt: skip
+    return {
+        "id": obj.instance_id,
+        "seconds": round(time.perf_counter() - started, 2),
+        "collision": full["collision"],
+    }
+
+
+def _clean_leftovers(root: Path) -> None:
+    """Remove temporary folders a killed bake left behind (atomic_dir's ``.<name>.*.tmp``)."""
+    for tmp in root.glob("*/.*.tmp"):
+        shutil.rmtree(tmp, ignore_errors=True)
+    for old in root.glob("*/.*.old-*"):
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None] | None = None) -> dict:
+    """Bake the generated instances of ``config`` (and refresh the manifest). Returns a summary:
+    ``{"root", "baked": [...], "skipped": [...], "failed": {id: reason}, "seconds"}``."""
+    from fcg.dataset_tools.generators import instance_id
+
+    started = time.perf_counter()
+    root = dataset_root(config)
+    root.mkdir(parents=True, exist_ok=True)
+    _clean_leftovers(root)
+    wanted = [(c, i) for c in config.categories for i in range(config.instances_per_category)]
+    todo, skipped = [], []
+    for category, index in wanted:
+        folder = root / category / instance_id(category, index)
+        if is_current(folder, generated_key(category, index, split_of(index, config), config)):
+            skipped.append(folder.name)
+        else:
+            todo.append((category, index))
+    wanted_ids = {instance_id(c, i) for c, i in wanted}
+    for folder in instance_dirs(root):  # generated instances no longer wanted
+        if folder.parent.name in config.categories and folder.name not in wanted_ids:
+            if read_meta(folder).get("source") == "generated":
+                shutil.rmtree(folder)
+
+    baked, failed = [], {}
+    done = len(skipped)
+    if progress:
+        progress("", done, len(wanted))
+    if todo:
+        workers = min(config.workers or os.cpu_count() or 1, len(todo))
+        config_json = config.model_dump_json()
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {
+                pool.submit(bake_generated, c, i, config_json, str(root)): instance_id(c, i) for c, i in todo
+            }
+            for future in as_completed(futures):
+                name = futures[future]
+                try:
+                    baked.append(future.result())
+                except DatasetError as exc:
+                    failed[name] = str(exc)
+                done += 1
+                if progress:
+                    progress(name, done, len(wanted))
+    rebaked = rebake_imported(config)
+    write_manifest(root, config.name, settings(config))
+    return {
+        "root": str(root),
+        "baked": baked,
+        "rebaked_imported": rebaked,
+        "skipped": skipped,
+        "failed": failed,
+        "seconds": round(time.perf_counter() - started, 2),
+    }
+
+
+# --------------------------------------------------------------------------- imported instances
+
+
+def imported_key(visual_sha: str, split: str, config: DatasetConfig) -> str:
+    return _key("imported", visual_sha, split, source_hash(*STEP_MODULES["instance"]), settings(config))
+
+
+def slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_") or "mesh"
+
+
+def import_files(
+    paths: list[str | Path],
+    category: str,
+    config: DatasetConfig,
+    up: str = "z",
+    forward: str = "x",
+    scale: str = "auto",
+    split: str = "test",
+    ids: list[str] | None = None,
+) -> list[dict]:
+    """Import and bake mesh files as instances of ``category``. Every file is read and checked
+    before anything is written; each instance folder is then written atomically."""
+    from fcg.dataset_tools.mesh_io import import_mesh
+
+    if category not in ("drill", "spray_bottle", "mug"):
+        raise DatasetError(f"--category '{category}': expected drill, spray_bottle or mug")
+    if split not in ("train", "test"):
+        raise DatasetError(f"--split '{split}': expected train or test")
+    ids = ids or [f"{category}_import_{slug(Path(p).stem)}" for p in paths]
+    if len(ids) != len(paths) or len(set(ids)) != len(ids):
+        raise DatasetError(f"instance ids {ids} must be unique, one per file")
+    imported = [import_mesh(p, up=up, forward=forward, scale=scale) for p in paths]
+    root = dataset_root(config)
+    results = []
+    for item, name in zip(imported, ids, strict=True):
+        meta = {
+            "id": name,
+            "category": category,
+            "split": split,
+            "source": "imported",
+            "source_file": item.source,
+            "source_sha256": item.source_sha256,
+            "import": item.report,
+            "warnings": item.warnings,
+            "parts": {},
+        }
+        visual_sha = hashlib.sha256(export_obj(item.mesh)).hexdigest()
+        full = write_instance(
+            root / category / name, item.mesh, meta, config, imported_key(visual_sha, split, config)
+        )
+        results.append(full)
+    write_manifest(root, config.name, settings(config))
+    return results
+
+
+def rebake_imported(config: DatasetConfig) -> list[str]:
+    """Re-bake imported instances whose settings changed, from their stored visual.obj."""
+    root = dataset_root(config)
+    rebaked = []
+    for folder in instance_dirs(root):
+        meta = read_meta(folder)
+        if meta.get("source") != "imported":
+            continue
+        key = imported_key(sha256_path(folder / "visual.obj"), meta["split"], config)
+        if not is_current(folder, key):
+            keep = {
+                k: meta[k]
+                for k in (
+                    "id",
+                    "category",
+                    "split",
+                    "source",
+                    "source_file",
+                    "source_sha256",
+                    "import",
+                    "warnings",
+                    "parts",
+                )
+                if k in meta
+            }
+            write_instance(folder, read_visual(folder / "visual.obj"), keep, config, key)
+            rebaked.append(folder.name)
+    return rebaked
+
+
+def refresh_manifest(root: str | Path) -> dict:
+    """Rewrite the manifest after an edit outside the bake (e.g. a grasp annotation), keeping its settings."""
+    from fcg.dataset_tools.manifest import load_manifest
+
+    root = Path(root)
+    manifest = load_manifest(root)
+    return write_manifest(root, manifest["name"], manifest["settings"])

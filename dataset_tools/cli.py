@@ -1,0 +1,195 @@
+"""``fcg dataset``: bake, import, validate, ls, show."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from fcg.config import DatasetConfig, load_config, preset_names
+from fcg.errors import DatasetError
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(no_args_is_help=True, help="Build, import, check and inspect object datasets.")
+console = Console()
+err_console = Console(stderr=True)
+
+
+PRESET = typer.Option(
+    "paper-explicit",
+    "--preset",
+    "-p",
+    help=f"one of: {', '.join(preset_names())} (paper presets: the default dataset)",
+)
+SETS = typer.Option([], "--set", "-s", help="dotted override, e.g. dataset.sdf.resolution=48")
+NAME = typer.Option(None, "--name", "--dataset", help="dataset name (folder under $FCG_HOME/datasets)")
+
+
+def _resolve(
+    preset: str, overrides: list[str], name: str | None, categories: list[str] | None = None
+) -> DatasetConfig:
+    """The dataset section of preset + ``--set`` overrides (+ the --name / --categories shorthands)."""
+    sets = list(overrides)
+    if name:
+        sets.append(f"dataset.name={name}")
+    if categories:
+        sets.append(f"dataset.categories=[{','.join(categories)}]")
+    return load_config(preset, sets).dataset
+
+
+@app.command()
+def bake(
+    preset: str = PRESET,
+    overrides: list[str] = SETS,
+    name: str = NAME,
+    categories: list[str] = typer.Option(None, "--categories", "-c", help="only these categories"),
+) -> None:
+    """Generate and bake the dataset (a no-op for instances that are up to date)."""
+    from fcg.dataset_tools.bake import bake_dataset
+    from fcg.dataset_tools.paths import dataset_root
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    config = _resolve(preset, overrides, name, categories)
+    console.print(f"dataset [bold]{config.name}[/] at {dataset_root(config)}")
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=console) as bar:
+        task = bar.add_task("baking", total=None)
+
+        def report(instance: str, done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total, description=f"baking {instance}".strip())
+
+        summary = bake_dataset(config, report)
+    console.print(
+        f"baked {len(summary['baked'])}, up to date {len(summary['skipped'])}, "
+        f"imported re-baked {len(summary['rebaked_imported'])}, failed {len(summary['failed'])} in {summary['seconds']:.1f} s"
+    )
+    if summary["failed"]:
+        raise DatasetError("; ".join(f"{k}: {v}" for k, v in summary["failed"].items()))
+
+
+@app.command("import")
+def import_(
+    paths: list[Path] = typer.Argument(..., help="mesh files: OBJ, STL, PLY, GLB"),
+    category: str = typer.Option(..., "--category", help="drill, spray_bottle or mug"),
+    up: str = typer.Option("z", "--up", help="source axis that is up: x, y, z, -x, -y, -z"),
+    forward: str = typer.Option(
+        "x", "--forward", help="source axis pointing to the tool tip (mug: handle to body)"
+    ),
+    scale: str = typer.Option("auto", "--scale", help="auto (detect units), 1, 0.001, ..."),
+    split: str = typer.Option("test", "--split", help="train or test"),
+    instance_id: str = typer.Option(None, "--id", help="instance id (one file only)"),
+    preset: str = PRESET,
+    overrides: list[str] = SETS,
+    name: str = NAME,
+) -> None:
+    """Import real meshes into a dataset (source files are only read)."""
+    from fcg.dataset_tools.bake import import_files
+
+    if instance_id and len(paths) != 1:
+        raise DatasetError("--id needs exactly one file")
+    config = _resolve(preset, overrides, name)
+    results = import_files(
+        paths, category, config, up, forward, scale, split, [instance_id] if instance_id else None
+    )
+    for meta in results:
+        for warning in meta["warnings"]:
+            err_console.print(f"[yellow]warning:[/] {warning}")
+        rep, col = meta["import"], meta["collision"]
+        console.print(
+            f"{meta['id']}: {rep['faces_read']} faces read in {rep['pieces_before_merge']} pieces -> {rep['faces']} faces, "
+            f"{rep['pieces']} piece(s), {rep['fragments_dropped']} fragments dropped, watertight {rep['watertight']}; "
+            f"hull IoU {col['volume_iou']:.3f}, volume {meta['mass']['volume'] * 1e6:.0f} cm^3 ({meta['mass']['method']})"
+        )
+
+
+@app.command()
+def validate(name: str = typer.Argument("builtin", help="dataset name or folder")) -> None:
+    """Check every instance has what training needs and every artifact matches its hash."""
+    from fcg.dataset_tools.manifest import validate as run_validate
+
+    root = _root_of(name)
+    manifest, problems = run_validate(root)
+    total = len(manifest["instances"])
+    bad = sorted({p.instance for p in problems})
+    for problem in problems:
+        console.print(f"[red]bad[/] {problem.instance}: {problem.reason}")
+    console.print(
+        f"{root}: {total - len([b for b in bad if b in manifest['instances']])} of {total} instances ok"
+    )
+    if problems:
+        raise typer.Exit(1)
+
+
+@app.command("ls")
+def ls(name: str = typer.Argument(None, help="dataset name or folder; all datasets when omitted")) -> None:
+    """List datasets, or the instances of one."""
+    from fcg.dataset_tools.manifest import load_manifest
+    from fcg.dataset_tools.paths import fcg_home
+
+    if name is None:
+        table = Table("dataset", "instances", "categories", "path")
+        for manifest_path in sorted((fcg_home() / "datasets").glob("*/manifest.json")):
+            manifest = load_manifest(manifest_path.parent)
+            table.add_row(
+                manifest["name"],
+                str(len(manifest["instances"])),
+                ", ".join(manifest["categories"]),
+                str(manifest_path.parent),
+            )
+        console.print(table)
+        return
+    root = _root_of(name)
+    manifest = load_manifest(root)
+    table = Table("instance", "category", "split", "source", "IoU", "surf mean mm", "volume cm^3", "grasps")
+    from fcg.dataset_tools.manifest import read_meta
+
+    for instance, entry in manifest["instances"].items():
+        meta = read_meta(root / entry["path"])
+        col = meta["collision"]
+        table.add_row(
+            instance, entry["category"], entry["split"], entry["source"], f"{col['volume_iou']:.3f}",
+            f"{1000 * col['mesh_to_hulls_mean_m']:.1f}", f"{meta['mass']['volume'] * 1e6:.0f}",
+            "yes" if "grasps.json" in entry["artifacts"] else "no",
+        )  # fmt: skip
+    console.print(table)
+
+
+@app.command()
+def show(
+    instance: str = typer.Argument(..., help="instance id, e.g. drill_003"),
+    name: str = typer.Option("builtin", "--name", "--dataset", help="dataset name or folder"),
+    out: Path = typer.Option(None, "--out", "-o", help="PNG path; default <instance>.png here"),
+) -> None:
+    """Write a PNG contact sheet: mesh, hulls, SDF slices, annotated targets."""
+    from fcg.dataset_tools.manifest import load_manifest
+    from fcg.dataset_tools.show import contact_sheet
+
+    root = _root_of(name)
+    manifest = load_manifest(root)
+    if instance not in manifest["instances"]:
+        raise DatasetError(f"{root}: no instance '{instance}' (fcg dataset ls {name} lists them)")
+    path = contact_sheet(root / manifest["instances"][instance]["path"], out or Path(f"{instance}.png"))
+    console.print(f"wrote {path}")
+
+
+def _root_of(name: str) -> Path:
+    """A dataset name (under $FCG_HOME/datasets) or a path to a dataset folder."""
+    from fcg.dataset_tools.paths import dataset_root
+
+    candidate = Path(name).expanduser()
+    if (candidate / "manifest.json").exists():
+        return candidate
+    return dataset_root(DatasetConfig(name=name))

@@ -1,0 +1,261 @@
+"""The batchable collision form: exactly K convex hulls of exactly V vertices, in general position.
+
+MJX specialises convex collision per mesh shape, so every object must present hulls of one shape
+(NOTES.md). With V points in general position (no 4 coplanar) and all of them extreme, the hull is
+a triangulated polytope with F = 2V - 4 faces and E = 3V - 6 edges, the same for every hull of every
+object. CoACD's hulls are brought to that form:
+
+- more than K hulls: merge the pair whose joint hull adds the least volume, repeatedly;
+- fewer than K: split the largest hull by a plane through its centroid, normal to its longest axis;
+- each hull to V vertices: a farthest-point subset of its vertices (too many) or face centroids
+  pushed slightly outward (too few), then a tiny deterministic jitter for general position,
+  verified with scipy's ConvexHull after rounding to float32.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import igl
+import numpy as np
+import trimesh
+from fcg.errors import DatasetError
+from fcg.utils.atomic import atomic_open
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+JITTER = 2e-4  # of the hull's extent: ~20 um on a 10 cm hull; far above float32 round-off
+PUSH_OUT = 2e-3  # of the hull's extent, for points added on a face
+MIN_MARGIN = 1e-5  # of the extent: every vertex at least this far off every face plane it is not on
+
+
+def hull_volume(points: np.ndarray) -> float:
+    try:
+        return float(ConvexHull(points).volume)
+    except QhullError:
+        return 0.0
+
+
+def merge_to(hulls: list[np.ndarray], count: int) -> list[np.ndarray]:
+    """Merge hulls pairwise, cheapest added volume first, until ``count`` remain."""
+    hulls = [np.asarray(h, float) for h in hulls]
+    volumes = [hull_volume(h) for h in hulls]
+    while len(hulls) > count:
+        best, pair = np.inf, (0, 1)
+        for i in range(len(hulls)):
+            for j in range(i + 1, len(hulls)):
+                added = hull_volume(np.vstack([hulls[i], hulls[j]])) - volumes[i] - volumes[j]
+                if added < best:
+                    best, pair = added, (i, j)
+        i, j = pair
+        merged = np.vstack([hulls[i], hulls[j]])
+        merged = merged[ConvexHull(merged).vertices]
+        hulls = [h for k, h in enumerate(hulls) if k not in pair] + [merged]
+        volumes = [v for k, v in enumerate(volumes) if k not in pair] + [hull_volume(merged)]
+    return hulls
+
+
+def split_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cut a convex hull in two by the plane through its centroid normal to its longest (principal) axis."""
+    hull = ConvexHull(points)
+    vertices = points[hull.vertices]
+    centroid = vertices.mean(axis=0)
+    _, _, axes = np.linalg.svd(vertices - centroid, full_matrices=False)
+    normal = axes[0]
+    side = (points - centroid) @ normal
+    edges = np.concatenate([hull.simplices[:, [0, 1]], hull.simplices[:, [1, 2]], hull.simplices[:, [2, 0]]])
+    a, b = side[edges[:, 0]], side[edges[:, 1]]
+    crossing = (a * b) < 0
+    t = (a[crossing] / (a[crossing] - b[crossing]))[:, None]
+    section = points[edges[crossing, 0]] + t * (points[edges[crossing, 1]] - points[edges[crossing, 0]])
+    return np.vstack([points[side > 0], section]), np.vstack([points[side < 0], section])
+
+
+def split_to(hulls: list[np.ndarray], count: int) -> list[np.ndarray]:
+    """Split the largest hull until ``count`` exist."""
+    hulls = [np.asarray(h, float) for h in hulls]
+    while len(hulls) < count:
+        largest = int(np.argmax([hull_volume(h) for h in hulls]))
+        hulls = hulls[:largest] + list(split_hull(hulls[largest])) + hulls[largest + 1 :]
+    return hulls
+
+
+def farthest_point_subset(points: np.ndarray, count: int) -> np.ndarray:
+    """``count`` points greedily farthest from those already chosen, starting at the one farthest
+    from the centroid: spreads the kept vertices over the hull (deterministic)."""
+    chosen = [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
+    distance = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for _ in range(count - 1):
+        nxt = int(np.argmax(distance))
+        chosen.append(nxt)
+        distance = np.minimum(distance, np.linalg.norm(points - points[nxt], axis=1))
+    return points[chosen]
+
+
+def _augment(points: np.ndarray, count: int, extent: float) -> np.ndarray:
+    """Add the centroid of the largest hull face, pushed outward, until there are ``count`` points."""
+    points = points.copy()
+    while len(points) < count:
+        hull = ConvexHull(points)
+        tri = points[hull.simplices]
+        area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        face = int(np.argmax(area))
+        points = np.vstack([points, tri[face].mean(0) + PUSH_OUT * extent * hull.equations[face, :3]])
+    return points
+
+
+def general_position_margin(points: np.ndarray) -> tuple[int, int, float]:
+    """(hull vertices, hull faces, smallest distance of a vertex to a face plane it is not on)."""
+    hull = ConvexHull(points)
+    distance = points @ hull.equations[:, :3].T + hull.equations[:, 3]  # [n, F], <= 0 inside
+    on_face = np.zeros_like(distance, bool)
+    on_face[hull.simplices, np.arange(len(hull.simplices))[:, None]] = True
+    margin = float(-distance[~on_face].max()) if (~on_face).any() else np.inf
+    return len(hull.vertices), len(hull.simplices), margin
+
+
+def to_fixed_vertices(points: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
+    """Exactly ``count`` points, all extreme and in general position, spanning about the same hull."""
+    points = np.asarray(points, float)
+    points = points[ConvexHull(points).vertices]
+    extent = float(np.ptp(points, axis=0).max())
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        if len(points) > count:
+            points = farthest_point_subset(points, count)
+        elif len(points) < count:
+            points = _augment(points, count, extent)
+        jittered = (points + rng.uniform(-1, 1, points.shape) * JITTER * extent).astype(np.float32)
+        n_vertices, n_faces, margin = general_position_margin(jittered.astype(np.float64))
+        if n_vertices == count and n_faces == 2 * count - 4 and margin > MIN_MARGIN * extent:
+            return jittered
+        hull = ConvexHull(jittered.astype(np.float64))
+        points = jittered.astype(np.float64)[hull.vertices]  # drop points that fell inside, refill
+    raise DatasetError(f"could not bring a hull to {count} vertices in general position")
+
+
+def batchable_hulls(hulls: list[np.ndarray], hulls_per_object: int, vertices_per_hull: int) -> np.ndarray:
+    """CoACD's hulls -> float32 [K, V, 3] (see the module docstring)."""
+    hulls = [h for h in hulls if len(h) >= 4 and hull_volume(h) > 0]
+    if not hulls:
+        raise DatasetError("no hull with volume to build collision shapes from")
+    hulls = merge_to(hulls, hulls_per_object)
+    hulls = split_to(hulls, hulls_per_object)
+    hulls = sorted(hulls, key=lambda h: tuple(np.round(h.mean(0), 6)))  # stable order, independent of CoACD's
+    return np.stack([to_fixed_vertices(h, vertices_per_hull, seed=k) for k, h in enumerate(hulls)])
+
+
+def check_batchable(hulls: np.ndarray, hulls_per_object: int, vertices_per_hull: int) -> list[str]:
+    """Problems with a [K, V, 3] hull array (empty list: fine). Used by tests and ``validate``."""
+    problems = []
+    if hulls.shape != (hulls_per_object, vertices_per_hull, 3):
+        return [f"hulls shape {hulls.shape}, expected {(hulls_per_object, vertices_per_hull, 3)}"]
+    if not np.isfinite(hulls).all():
+        return ["hulls contain NaN or infinite coordinates"]
+    for k, h in enumerate(hulls.astype(np.float64)):
+        try:
+            n_vertices, n_faces, margin = general_position_margin(h)
+        except QhullError:
+            problems.append(f"hull {k} is degenerate")
+            continue
+        extent = float(np.ptp(h, axis=0).max())
+        if n_vertices != vertices_per_hull or n_faces != 2 * vertices_per_hull - 4:
+            problems.append(
+                f"hull {k}: {n_vertices} vertices and {n_faces} faces, expected {vertices_per_hull} and {2 * vertices_per_hull - 4}"
+            )
+        elif margin <= MIN_MARGIN * extent:
+            problems.append(f"hull {k}: 4 vertices nearly coplanar (margin {margin:.2e} m)")
+    return problems
+
+
+def save_collision(path: str | Path, hulls: np.ndarray) -> None:
+    with atomic_open(path, "wb") as handle:
+        np.savez_compressed(handle, hulls=hulls.astype(np.float32))
+
+
+def load_collision(path: str | Path) -> np.ndarray:
+    with np.load(path) as data:
+        return data["hulls"]
+
+
+# --------------------------------------------------------------------------- fidelity
+
+
+def inside_hulls(points: np.ndarray, hulls: np.ndarray) -> np.ndarray:
+    """[n] bool: inside the union of convex hulls (half-space test per hull)."""
+    inside = np.zeros(len(points), bool)
+    for h in hulls:
+        eq = ConvexHull(np.asarray(h, np.float64)).equations
+        inside |= (points @ eq[:, :3].T + eq[:, 3] <= 0).all(axis=1)
+    return inside
+
+
+def inside_mesh(points: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
+    """[n] bool by fast winding number: robust for meshes that are not watertight."""
+    return (
+        igl.fast_winding_number(
+            np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64), points
+        )
+        > 0.5
+    )
+
+
+def hull_meshes(hulls: np.ndarray) -> list[trimesh.Trimesh]:
+    return [trimesh.convex.convex_hull(np.asarray(h, np.float64)) for h in hulls]
+
+
+def fidelity(mesh: trimesh.Trimesh, hulls: np.ndarray, samples: int = 200_000, seed: int = 0) -> dict:
+    """How well the hull union stands in for the mesh.
+
+    - ``volume_iou``: |mesh ∩ hulls| / |mesh ∪ hulls| from uniform samples in the joint bounding box
+      (inside the mesh by winding number, inside the hulls by half-spaces).
+    - surface distance, metres: from mesh-surface samples to the union's surface and back; mean
+      and 95th percentile of each direction. Mesh points outside the union use the exact distance
+      to the nearest hull; those inside use the nearest sample of the union's surface.
+    """
+    rng = np.random.default_rng(seed)
+    flat = hulls.reshape(-1, 3).astype(np.float64)
+    lo = np.minimum(mesh.bounds[0], flat.min(0))
+    hi = np.maximum(mesh.bounds[1], flat.max(0))
+    points = rng.uniform(lo, hi, size=(samples, 3))
+    in_mesh, in_hulls = inside_mesh(points, mesh), inside_hulls(points, hulls)
+    union = np.count_nonzero(in_mesh | in_hulls)
+    iou = np.count_nonzero(in_mesh & in_hulls) / union if union else 0.0
+
+    surface_count = 20_000
+    parts = hull_meshes(hulls)
+    hull_mesh = trimesh.util.concatenate(parts)
+    mesh_points, _ = trimesh.sample.sample_surface(mesh, surface_count, seed=seed)
+    hull_points, hull_faces = trimesh.sample.sample_surface(hull_mesh, surface_count * 2, seed=seed)
+    # keep only hull-surface samples on the union's boundary: not strictly inside another hull
+    owner = np.repeat(np.arange(len(parts)), [len(p.faces) for p in parts])[hull_faces]
+    on_boundary = np.ones(len(hull_points), bool)
+    for k, h in enumerate(hulls):
+        eq = ConvexHull(h.astype(np.float64)).equations
+        strictly = (hull_points @ eq[:, :3].T + eq[:, 3] < -1e-6).all(axis=1)
+        on_boundary &= ~(strictly & (owner != k))
+    boundary_points = hull_points[on_boundary]
+
+    outside = ~inside_hulls(mesh_points, hulls)
+    to_hulls = np.empty(len(mesh_points))
+    if outside.any():
+        d, _, _, _ = igl.signed_distance(
+            mesh_points[outside], np.asarray(hull_mesh.vertices, np.float64), np.asarray(hull_mesh.faces, np.int64),
+            sign_type=igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_UNSIGNED,
+        )  # fmt: skip
+        to_hulls[outside] = np.abs(d)
+    if (~outside).any():
+        to_hulls[~outside] = cKDTree(boundary_points).query(mesh_points[~outside])[0]
+    d_back, _, _, _ = igl.signed_distance(
+        boundary_points, np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
+        sign_type=igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_UNSIGNED,
+    )  # fmt: skip
+    to_mesh = np.abs(d_back)
+    return {
+        "volume_iou": round(float(iou), 4),
+        "mesh_to_hulls_mean_m": round(float(to_hulls.mean()), 5),
+        "mesh_to_hulls_p95_m": round(float(np.percentile(to_hulls, 95)), 5),
+        "hulls_to_mesh_mean_m": round(float(to_mesh.mean()), 5),
+        "hulls_to_mesh_p95_m": round(float(np.percentile(to_mesh, 95)), 5),
+        "mesh_volume_m3": float(np.prod(hi - lo) * in_mesh.mean()),
+        "hulls_volume_m3": float(np.prod(hi - lo) * in_hulls.mean()),
+    }

@@ -1,0 +1,169 @@
+"""The dataset manifest (``<root>/manifest.json``) and ``validate``: does every instance hold what
+training needs, and do the files still match their recorded hashes?
+
+The manifest is derived from the instance folders on disk (their ``meta.json``), never edited by
+hand: ``write_manifest`` rescans and rewrites it atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fcg.errors import DatasetError
+from fcg.utils.atomic import write_json
+
+MANIFEST = "manifest.json"
+FORMAT = 1
+ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz", "meta.json")  # grasps.json is optional on disk
+GRASPS = "grasps.json"
+META_KEYS = ("category", "split", "source", "bbox_min", "bbox_max", "mass", "collision", "parts")
+
+
+def sha256_path(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def instance_dirs(root: Path) -> list[Path]:
+    """Every ``<root>/<category>/<instance>/`` holding a meta.json (temporary folders excluded)."""
+    return sorted(
+        p.parent
+        for p in root.glob("*/*/meta.json")
+        if not p.parent.name.startswith(".") and not p.parent.parent.name.startswith(".")
+    )
+
+
+def read_meta(folder: Path) -> dict:
+    try:
+        return json.loads((folder / "meta.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{folder / 'meta.json'}: unreadable ({exc})") from None
+
+
+def build_manifest(root: Path, name: str, settings: dict) -> dict:
+    """The manifest of what is on disk now; ``settings`` records the collision and SDF settings."""
+    instances: dict[str, dict] = {}
+    splits: dict[str, list[str]] = {"train": [], "test": []}
+    for folder in instance_dirs(root):
+        meta = read_meta(folder)
+        files = [f for f in (*ARTIFACTS, GRASPS) if (folder / f).exists()]
+        instances[folder.name] = {
+            "category": meta["category"],
+            "split": meta["split"],
+            "source": meta["source"],
+            "path": f"{folder.parent.name}/{folder.name}",
+            "artifacts": {f: sha256_path(folder / f) for f in files},
+        }
+        splits.setdefault(meta["split"], []).append(folder.name)
+    categories = sorted({entry["category"] for entry in instances.values()})
+    return {
+        "format": FORMAT,
+        "name": name,
+        "settings": settings,
+        "categories": categories,
+        "splits": splits,
+        "instances": instances,
+    }
+
+
+def write_manifest(root: Path, name: str, settings: dict) -> dict:
+    manifest = build_manifest(root, name, settings)
+    path = root / MANIFEST
+    if not path.exists() or json.loads(path.read_text()) != manifest:
+        write_json(path, manifest)
+    return manifest
+
+
+def load_manifest(root: Path) -> dict:
+    path = Path(root) / MANIFEST
+    if not path.exists():
+        raise DatasetError(f"{path}: no manifest (bake the dataset first: fcg dataset bake)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: not valid JSON ({exc})") from None
+    if manifest.get("format") != FORMAT:
+        raise DatasetError(f"{path}: manifest format {manifest.get('format')!r}, expected {FORMAT}")
+    return manifest
+
+
+@dataclass(frozen=True)
+class Problem:
+    instance: str
+    reason: str
+
+
+def validate(root: Path) -> tuple[dict, list[Problem]]:
+    """(manifest, problems). Problems: missing or tampered artifacts, wrong collision shape, bad
+    SDF, incomplete meta, no grasp annotation, folders the manifest does not know."""
+    from fcg.dataset_tools.collision import check_batchable, load_collision
+    from fcg.dataset_tools.grasps import load_grasps
+    from fcg.dataset_tools.sdf import load_sdf
+
+    root = Path(root)
+    manifest = load_manifest(root)
+    settings = manifest.get("settings", {})
+    problems: list[Problem] = []
+    for instance, entry in manifest["instances"].items():
+        folder = root / entry["path"]
+
+        def bad(reason: str, instance: str = instance) -> None:
+            problems.append(Problem(instance, reason))
+
+        if not folder.is_dir():
+            bad(f"folder {folder} is missing")
+            continue
+        for name in ARTIFACTS:
+            if not (folder / name).exists():
+                bad(f"{name} is missing")
+        for name, digest in entry["artifacts"].items():
+            path = folder / name
+            if path.exists() and sha256_path(path) != digest:
+                bad(f"{name} does not match its hash in the manifest (modified after the bake)")
+        if not (folder / GRASPS).exists():
+            bad(f"no {GRASPS}: no target grasp yet (annotate it in the viewer)")
+        elif GRASPS not in entry["artifacts"]:
+            bad(f"{GRASPS} is not in the manifest (re-run fcg dataset bake to record it)")
+        else:
+            try:
+                load_grasps(folder / GRASPS)
+            except Exception as exc:  # any schema problem is the instance's, reported by name
+                bad(f"{GRASPS}: {exc}")
+        if (folder / "meta.json").exists():
+            try:
+                meta = read_meta(folder)
+                missing = [k for k in META_KEYS if k not in meta]
+                if missing:
+                    bad(f"meta.json lacks {', '.join(missing)}")
+            except DatasetError as exc:
+                bad(str(exc))
+        if (folder / "collision.npz").exists():
+            try:
+                hulls = load_collision(folder / "collision.npz")
+                for reason in check_batchable(
+                    hulls, settings["hulls_per_object"], settings["vertices_per_hull"]
+                ):
+                    bad(f"collision.npz: {reason}")
+            except (OSError, KeyError, ValueError) as exc:
+                bad(f"collision.npz unreadable: {exc}")
+        if (folder / "sdf.npz").exists():
+            try:
+                grid = load_sdf(folder / "sdf.npz")
+                if grid.sdf.ndim != 3 or not np.isfinite(grid.sdf).all():
+                    bad("sdf.npz: not a finite 3-D grid")
+                elif not (grid.sdf < 0).any():
+                    bad("sdf.npz: no voxel inside the object")
+            except (OSError, KeyError, ValueError) as exc:
+                bad(f"sdf.npz unreadable: {exc}")
+    known = {entry["path"] for entry in manifest["instances"].values()}
+    for folder in instance_dirs(root):
+        if f"{folder.parent.name}/{folder.name}" not in known:
+            problems.append(Problem(folder.name, "folder on disk is not in the manifest"))
+    return manifest, problems
