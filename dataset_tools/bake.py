@@ -184,7 +184,17 @@ def write_instance(
         }
         full = _json_ready(full)
         write_json(tmp / "meta.json", full)
+        _readable(tmp)
     return full
+
+
+def _readable(folder: Path) -> None:
+    """Temporary files and folders are created private (0600/0700); a dataset is for every user."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(folder, 0o777 & ~umask)
+    for path in folder.iterdir():
+        os.chmod(path, 0o666 & ~umask)
 
 
 # --------------------------------------------------------------------------- generated instances

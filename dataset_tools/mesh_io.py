@@ -168,7 +168,9 @@ def import_mesh(path: str | Path, up: str = "z", forward: str = "x", scale: str 
     vertices = vertices - (lo + hi) / 2
     mesh = trimesh.Trimesh(vertices, np.asarray(mesh.faces), process=False)
     trimesh.repair.fix_winding(mesh)  # consistent orientation across pieces
-    boundary_edges = int(len(trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)))
+    edge_use = np.unique(mesh.edges_sorted, axis=0, return_counts=True)[1]
+    boundary_edges = int(np.count_nonzero(edge_use == 1))
+    nonmanifold_edges = int(np.count_nonzero(edge_use > 2))
     watertight = bool(mesh.is_watertight)
     if watertight and mesh.volume < 0:
         mesh.invert()
@@ -177,12 +179,14 @@ def import_mesh(path: str | Path, up: str = "z", forward: str = "x", scale: str 
         raise DatasetError(f"{path}: encloses no volume (an open sheet, not a solid)")
     if not watertight:
         warnings.append(
-            f"{path}: not watertight ({boundary_edges} boundary edges); inside/outside by winding number"
+            f"{path}: not watertight ({boundary_edges} open boundary edges, {nonmanifold_edges} non-manifold "
+            "edges); inside/outside by winding number"
         )
     report.update(
         faces=int(len(mesh.faces)),
         vertices=int(len(mesh.vertices)),
         boundary_edges=boundary_edges,
+        nonmanifold_edges=nonmanifold_edges,
         watertight=watertight,
         scale=factor,
         up=up,

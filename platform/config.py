@@ -31,15 +31,18 @@ class Section(BaseModel):
 
 
 class CoacdConfig(Section):
-    """CoACD convex decomposition (dataset_tools.decompose)."""
+    """CoACD convex decomposition (dataset_tools.decompose). Defaults are lighter than CoACD's own
+    (threshold 0.05, resolution 2000, 150 MCTS iterations over 20 nodes, depth 3): the hulls are
+    merged down to collision.hulls_per_object anyway, and CoACD's defaults took 80 s on a generated
+    mug here against 13 s with these at the same hull fidelity (docs/dataset.md)."""
 
-    threshold: float = Field(0.05, gt=0, le=1, description="concavity threshold; lower = more hulls")
+    threshold: float = Field(0.1, gt=0, le=1, description="concavity threshold; lower = more hulls")
     max_convex_hull: int = Field(8, ge=1, le=64, description="upper bound on hulls CoACD may return")
     preprocess_resolution: int = Field(50, ge=10, le=200)
-    resolution: int = Field(2000, ge=100, le=10000)
-    mcts_iterations: int = Field(100, ge=10, le=1000)
-    mcts_nodes: int = Field(20, ge=1, le=100, description="children per MCTS node")
-    mcts_max_depth: int = Field(3, ge=1, le=10)
+    resolution: int = Field(1000, ge=100, le=10000, description="samples for the concavity metric")
+    mcts_iterations: int = Field(30, ge=10, le=1000)
+    mcts_nodes: int = Field(10, ge=1, le=100, description="children per MCTS node")
+    mcts_max_depth: int = Field(2, ge=1, le=10)
     preprocess_mode: Literal["auto", "on", "off"] = Field("auto", description="manifold remeshing first")
     decimate: bool = Field(False, description="needed for max_ch_vertex to act (NOTES.md)")
     max_ch_vertex: int = Field(256, ge=4, le=4096, description="vertices per hull; only with decimate")

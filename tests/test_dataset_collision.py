@@ -1,0 +1,125 @@
+"""The batchable hull form: K hulls x V vertices, all extreme, 2V-4 faces, no 4 coplanar; fidelity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from fcg.config import CoacdConfig
+from fcg.dataset_tools.collision import (
+    batchable_hulls,
+    check_batchable,
+    farthest_point_subset,
+    fidelity,
+    general_position_margin,
+    merge_to,
+    split_hull,
+    to_fixed_vertices,
+)
+from fcg.dataset_tools.decompose import cache_key, decompose
+from scipy.spatial import ConvexHull
+
+
+def _cube(centre, size=0.04):
+    return trimesh.creation.box((size, size, size)).vertices + np.asarray(centre)
+
+
+def _mug_like() -> trimesh.Trimesh:
+    """A cup (cylinder minus a smaller one from the top) with a box handle with a through hole."""
+    body = trimesh.creation.cylinder(0.045, 0.12, sections=32)
+    cavity = trimesh.creation.cylinder(0.038, 0.12, sections=32)
+    cavity.apply_translation([0, 0, 0.01])
+    handle = trimesh.creation.box((0.03, 0.012, 0.08))
+    handle.apply_translation([-0.055, 0, 0])
+    hole = trimesh.creation.box((0.016, 0.03, 0.05))
+    hole.apply_translation([-0.055, 0, 0])
+    return body.difference(cavity).union(handle.difference(hole))
+
+
+def test_cube_with_8_vertices_becomes_16_in_general_position():
+    """A cube has 6 coplanar quadruples: augmenting and jittering must break every one."""
+    points = to_fixed_vertices(_cube([0, 0, 0]), 16)
+    assert points.shape == (16, 3) and points.dtype == np.float32
+    n_vertices, n_faces, margin = general_position_margin(points.astype(np.float64))
+    assert (n_vertices, n_faces) == (16, 28) and margin > 0
+    assert ConvexHull(points).volume == pytest.approx(0.04**3, rel=0.05)
+
+
+def test_dense_hull_reduced_by_farthest_points():
+    sphere = trimesh.creation.icosphere(3, 0.05).vertices  # 642 extreme points
+    points = to_fixed_vertices(sphere, 12)
+    assert check_batchable(points[None], 1, 12) == []
+    subset = farthest_point_subset(sphere, 12)
+    pairwise = np.linalg.norm(subset[:, None] - subset[None], axis=-1) + np.eye(12)
+    assert pairwise.min() > 0.03  # spread over the sphere, not clustered
+
+
+def test_merge_takes_the_cheapest_pair():
+    """Two touching cubes merge (no added volume) before a far one joins."""
+    hulls = [_cube([0, 0, 0]), _cube([0.04, 0, 0]), _cube([0.3, 0, 0])]
+    merged = merge_to(hulls, 2)
+    extents = sorted(float(np.ptp(h[:, 0])) for h in merged)
+    np.testing.assert_allclose(extents, [0.04, 0.08], atol=1e-9)
+
+
+def test_split_through_the_centroid_across_the_longest_axis():
+    box = trimesh.creation.box((0.2, 0.04, 0.06)).vertices
+    a, b = split_hull(box)
+    for half in (a, b):
+        assert np.ptp(half[:, 0]) == pytest.approx(0.1)
+        assert ConvexHull(half).volume == pytest.approx(0.2 * 0.04 * 0.06 / 2)
+
+
+@pytest.mark.parametrize("count", [1, 3, 4, 7])
+@pytest.mark.parametrize("vertices", [8, 16, 32])
+def test_any_hull_count_to_the_fixed_form(count, vertices):
+    rng = np.random.default_rng(count)
+    hulls = [
+        rng.normal(size=(int(rng.integers(5, 200)), 3)) * 0.03 + rng.uniform(-0.1, 0.1, 3)
+        for _ in range(count)
+    ]
+    out = batchable_hulls(hulls, 4, vertices)
+    assert out.shape == (4, vertices, 3) and out.dtype == np.float32
+    assert check_batchable(out, 4, vertices) == []
+
+
+def test_check_batchable_catches_bad_hulls():
+    good = batchable_hulls([_cube([0, 0, 0]), _cube([0.1, 0, 0])], 2, 8)
+    assert check_batchable(good, 2, 8) == []
+    assert "shape" in check_batchable(good, 3, 8)[0]
+    coplanar = good.copy()
+    coplanar[0] = trimesh.creation.box((0.04, 0.04, 0.04)).vertices  # a cube: coplanar faces
+    assert any("hull 0" in p for p in check_batchable(coplanar, 2, 8))
+    inner = good.copy()
+    inner[1, 0] = inner[1].mean(axis=0)  # one point inside: only 7 extreme vertices
+    assert any("hull 1: 7 vertices" in p for p in check_batchable(inner, 2, 8))
+
+
+def test_fidelity_of_an_exact_and_an_inflated_stand_in():
+    box = trimesh.creation.box((0.1, 0.06, 0.04))
+    exact = to_fixed_vertices(box.vertices, 16)[None]
+    report = fidelity(box, exact, samples=50_000)
+    assert report["volume_iou"] > 0.97
+    assert report["mesh_to_hulls_p95_m"] < 1e-3 and report["hulls_to_mesh_p95_m"] < 1e-3
+    inflated = to_fixed_vertices(box.vertices * 1.5, 16)[None]
+    report = fidelity(box, inflated, samples=50_000)
+    assert report["volume_iou"] == pytest.approx(1 / 1.5**3, abs=0.03)
+    assert report["mesh_to_hulls_mean_m"] > 0.005
+
+
+def test_mug_like_shape_end_to_end(tmp_path):
+    """CoACD (subprocess, cached) -> 4 x 16 hulls; the cavity is filled, so the IoU is honest, not ~1."""
+    mug = _mug_like()
+    assert mug.is_watertight
+    config = CoacdConfig(
+        resolution=500, mcts_iterations=20, mcts_nodes=10, mcts_max_depth=2, preprocess_resolution=30
+    )
+    raw = decompose(mug, config, cache=tmp_path, name="mug-like")
+    assert (tmp_path / "coacd" / f"{cache_key(mug, config)}.npz").exists()
+    again = decompose(mug, config, cache=tmp_path)  # from the cache: identical
+    assert len(again) == len(raw) and all(np.array_equal(a, b) for a, b in zip(again, raw, strict=True))
+    hulls = batchable_hulls(raw, 4, 16)
+    assert check_batchable(hulls, 4, 16) == []
+    report = fidelity(mug, hulls, samples=50_000)
+    assert 0.2 < report["volume_iou"] < 0.9  # the hull union fills much of the cup's cavity
+    assert report["mesh_to_hulls_mean_m"] < 0.01
