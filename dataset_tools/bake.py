@@ -108,6 +108,16 @@ def is_current(folder: Path, bake_key: str) -> bool:
     return meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
 
 
+def _reusable(folder: Path, previous: dict, step: str, key: str) -> bool:
+    """The old ``<step>.npz`` was made with the same key and is byte-for-byte what was recorded."""
+    path = folder / f"{step}.npz"
+    return (
+        previous.get("artifact_keys", {}).get(step) == key
+        and path.exists()
+        and previous.get("artifact_sha256", {}).get(path.name) == sha256_path(path)
+    )
+
+
 def write_instance(
     folder: Path,
     mesh: trimesh.Trimesh,
@@ -122,7 +132,6 @@ def write_instance(
     is carried over.
     """
     previous = read_meta(folder) if (folder / "meta.json").exists() else {}
-    old_keys = previous.get("artifact_keys", {})
     name = folder.name
     with atomic_dir(folder) as tmp:
         write_bytes(tmp / "visual.obj", export_obj(mesh))
@@ -137,7 +146,7 @@ def write_instance(
             ),
             "sdf": _key(content, config.sdf.model_dump(), source_hash(*STEP_MODULES["sdf"])),
         }
-        if old_keys.get("collision") == keys["collision"] and (folder / "collision.npz").exists():
+        if _reusable(folder, previous, "collision", keys["collision"]):
             shutil.copy2(folder / "collision.npz", tmp / "collision.npz")
             report = previous["collision"]
         else:
@@ -155,7 +164,7 @@ def write_instance(
                 **collision_step.fidelity(mesh, hulls),
                 "seconds": round(time.perf_counter() - started, 2),
             }
-        if old_keys.get("sdf") == keys["sdf"] and (folder / "sdf.npz").exists():
+        if _reusable(folder, previous, "sdf", keys["sdf"]):
             shutil.copy2(folder / "sdf.npz", tmp / "sdf.npz")
             grid = load_sdf(tmp / "sdf.npz")
         else:

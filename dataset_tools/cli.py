@@ -129,8 +129,8 @@ def validate(name: str = typer.Argument("builtin", help="dataset name or folder"
     console.print(
         f"{root}: {total - len([b for b in bad if b in manifest['instances']])} of {total} instances ok"
     )
-    if problems:
-        raise typer.Exit(1)
+    if problems:  # exit code 2 through the CLI's error path (typer.Exit is swallowed by fcg.cli.main)
+        raise DatasetError(f"{root}: {len(bad)} bad instance(s): {', '.join(bad)}")
 
 
 @app.command("ls")

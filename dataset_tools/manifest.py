@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +21,7 @@ MANIFEST = "manifest.json"
 FORMAT = 1
 ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz", "meta.json")  # grasps.json is optional on disk
 GRASPS = "grasps.json"
+NPZ_ERRORS = (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile)  # a truncated or edited .npz
 META_KEYS = ("category", "split", "source", "bbox_min", "bbox_max", "mass", "collision", "parts")
 
 
@@ -131,17 +133,14 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
             bad(f"no {GRASPS}: no target grasp yet (annotate it in the viewer)")
         elif GRASPS not in entry["artifacts"]:
             bad(f"{GRASPS} is not in the manifest (re-run fcg dataset bake to record it)")
-        else:
-            try:
-                load_grasps(folder / GRASPS)
-            except Exception as exc:  # any schema problem is the instance's, reported by name
-                bad(f"{GRASPS}: {exc}")
         if (folder / "meta.json").exists():
             try:
                 meta = read_meta(folder)
                 missing = [k for k in META_KEYS if k not in meta]
                 if missing:
                     bad(f"meta.json lacks {', '.join(missing)}")
+                elif (folder / GRASPS).exists():
+                    load_grasps(folder / GRASPS, bounds=(meta["bbox_min"], meta["bbox_max"]))
             except DatasetError as exc:
                 bad(str(exc))
         if (folder / "collision.npz").exists():
@@ -151,7 +150,7 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                     hulls, settings["hulls_per_object"], settings["vertices_per_hull"]
                 ):
                     bad(f"collision.npz: {reason}")
-            except (OSError, KeyError, ValueError) as exc:
+            except NPZ_ERRORS as exc:
                 bad(f"collision.npz unreadable: {exc}")
         if (folder / "sdf.npz").exists():
             try:
@@ -160,7 +159,7 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                     bad("sdf.npz: not a finite 3-D grid")
                 elif not (grid.sdf < 0).any():
                     bad("sdf.npz: no voxel inside the object")
-            except (OSError, KeyError, ValueError) as exc:
+            except NPZ_ERRORS as exc:
                 bad(f"sdf.npz unreadable: {exc}")
     known = {entry["path"] for entry in manifest["instances"].values()}
     for folder in instance_dirs(root):

@@ -1,0 +1,148 @@
+"""Bake, manifest and validate on a tiny dataset: warm re-bake is a no-op, tampering is caught,
+a bad import writes nothing, artifacts are reused per step."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from fcg.config import CoacdConfig, DatasetConfig, SdfConfig
+from fcg.dataset_tools.bake import bake_dataset, import_files
+from fcg.dataset_tools.collision import check_batchable, load_collision
+from fcg.dataset_tools.manifest import load_manifest, validate
+from fcg.dataset_tools.sdf import load_sdf
+from fcg.errors import DatasetError
+
+FAST_COACD = CoacdConfig(
+    resolution=300, mcts_iterations=10, mcts_nodes=5, mcts_max_depth=1, preprocess_resolution=20
+)
+
+
+def tiny_config(root: Path, **changes) -> DatasetConfig:
+    base = dict(
+        name="tiny", root=str(root), categories=["drill"], instances_per_category=2, train_per_category=1,
+        workers=2, coacd=FAST_COACD, sdf=SdfConfig(resolution=24),
+    )  # fmt: skip
+    return DatasetConfig(**{**base, **changes})
+
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory):
+    home = tmp_path_factory.mktemp("fcg_home")
+    old = os.environ.get("FCG_HOME")
+    os.environ["FCG_HOME"] = str(home)  # the CoACD cache lives here, not in ~/.cache
+    root = home / "datasets" / "tiny"
+    config = tiny_config(root)
+    summary = bake_dataset(config)
+    yield config, root, summary
+    if old is None:
+        del os.environ["FCG_HOME"]
+    else:
+        os.environ["FCG_HOME"] = old
+
+
+def _mtimes(root: Path) -> dict[str, int]:
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in root.rglob("*") if p.is_file()}
+
+
+def test_layout_and_manifest(baked):
+    config, root, summary = baked
+    assert summary["failed"] == {} and len(summary["baked"]) == 2
+    manifest = load_manifest(root)
+    assert manifest["splits"] == {"train": ["drill_000"], "test": ["drill_001"]}
+    assert manifest["settings"]["hulls_per_object"] == 4
+    for instance, entry in manifest["instances"].items():
+        folder = root / entry["path"]
+        assert entry["path"] == f"drill/{instance}"
+        assert sorted(entry["artifacts"]) == [
+            "collision.npz",
+            "grasps.json",
+            "meta.json",
+            "sdf.npz",
+            "visual.obj",
+        ]
+        hulls = load_collision(folder / "collision.npz")
+        assert hulls.dtype == np.float32 and check_batchable(hulls, 4, 16) == []
+        grid = load_sdf(folder / "sdf.npz")
+        assert grid.sdf.dtype == np.float32 and max(grid.sdf.shape) == 24 and (grid.sdf < 0).any()
+        meta = json.loads((folder / "meta.json").read_text())
+        assert meta["mass"]["method"] == "mesh" and meta["mass"]["volume"] > 1e-4
+        assert 0 < meta["collision"]["volume_iou"] <= 1
+        assert "trigger_point" in meta["parts"]
+        mesh = trimesh.load(folder / "visual.obj", force="mesh", process=False)
+        np.testing.assert_allclose(mesh.bounds.mean(axis=0), 0, atol=1e-6)  # object frame: bbox centre
+    _, problems = validate(root)
+    assert problems == []
+
+
+def test_warm_rebake_is_a_no_op(baked):
+    config, root, _ = baked
+    before = _mtimes(root)
+    started = time.perf_counter()
+    summary = bake_dataset(config)
+    assert time.perf_counter() - started < 10
+    assert summary["baked"] == [] and sorted(summary["skipped"]) == ["drill_000", "drill_001"]
+    assert _mtimes(root) == before  # not a byte rewritten, manifest included
+
+
+def test_tampered_artifact_is_caught_and_rebaked(baked):
+    config, root, _ = baked
+    sdf_path = root / "drill" / "drill_001" / "sdf.npz"
+    good = sdf_path.read_bytes()
+    sdf_path.write_bytes(good[:-10] + b"0123456789")
+    _, problems = validate(root)
+    assert [(p.instance, "sdf.npz does not match" in p.reason) for p in problems][0] == ("drill_001", True)
+    summary = bake_dataset(config)  # the bake notices and rebuilds just that instance
+    assert [b["id"] for b in summary["baked"]] == ["drill_001"]
+    assert validate(root)[1] == []
+
+
+def test_changed_sdf_setting_reuses_the_collision_artifact(baked):
+    config, root, _ = baked
+    hulls_before = (root / "drill" / "drill_000" / "collision.npz").read_bytes()
+    summary = bake_dataset(config.model_copy(update={"sdf": SdfConfig(resolution=20)}))
+    assert len(summary["baked"]) == 2
+    assert (root / "drill" / "drill_000" / "collision.npz").read_bytes() == hulls_before
+    assert max(load_sdf(root / "drill" / "drill_000" / "sdf.npz").sdf.shape) == 20
+    bake_dataset(config)  # back to the fixture's settings
+
+
+def test_import_into_the_dataset_then_validate_reports_missing_grasps(baked, tmp_path):
+    config, root, _ = baked
+    source = tmp_path / "box_mm.stl"
+    trimesh.creation.box((60, 200, 120)).export(source)  # millimetres, long axis along y
+    before = source.read_bytes()
+    (meta,) = import_files([source], "drill", config, up="z", forward="y", split="test")
+    assert source.read_bytes() == before
+    assert meta["import"]["scale"] == 0.001 and any("mm" in w for w in meta["warnings"])
+    np.testing.assert_allclose(meta["bbox_max"], [0.1, 0.03, 0.06], atol=1e-6)
+    manifest, problems = validate(root)
+    assert "drill_import_box_mm" in manifest["splits"]["test"]
+    assert [(p.instance, "no grasps.json" in p.reason) for p in problems] == [("drill_import_box_mm", True)]
+
+    from fcg.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["dataset", "validate", str(root)])
+    assert info.value.code == 2
+    # a re-bake of the generated part keeps the imported instance
+    summary = bake_dataset(config)
+    assert summary["baked"] == [] and "drill_import_box_mm" in load_manifest(root)["instances"]
+
+
+def test_bad_import_writes_nothing(baked, tmp_path):
+    config, root, _ = baked
+    good = tmp_path / "good.stl"
+    trimesh.creation.box((0.05, 0.2, 0.1)).export(good)
+    bad = tmp_path / "nan.obj"
+    bad.write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv nan 0 0.1\nf 1 2 3\nf 1 2 4\nf 2 3 4\nf 1 3 4\n")
+    before = _mtimes(root)
+    with pytest.raises(DatasetError, match="nan.obj: 1 vertices have NaN"):
+        import_files([good, bad], "drill", config)  # all files are checked before any is written
+    assert _mtimes(root) == before
+    assert not list(root.glob("drill/*good*")) and not list(root.glob("drill/.*"))
