@@ -205,28 +205,19 @@ def quat_from_frame(frame: np.ndarray) -> Vec:
 def functional_frame(obj: GeneratedObject) -> np.ndarray:
     """Hand axes (columns x, y, z) in the object frame for the category's functional grasp.
 
-    Drill and spray bottle: a power grasp of the grip, palm on the grip's back facing the tool tip
-    (z_hand = tool direction made perpendicular to the grip axis), thumb on the upper side
-    (y_hand = -grip_axis), so the fingers (x_hand) wrap around the grip's -y side to the trigger.
-    Mug: the palm faces along the handle axis and the fingers point from the handle towards the
-    body (x_hand = +x), thumb on top of the handle (y_hand = -z), so flexing fingers hook through
-    the opening along ``handle_axis`` (z_hand).
+    Every category is a power grasp of its grip (drill and spray bottle: the grip; mug: the
+    handle's outer bar): palm behind the grip facing forward (z_hand = the tool direction, or from
+    the handle towards the mug's body, made perpendicular to ``grip_axis``), thumb side up along the
+    grip (y_hand = -grip_axis), fingers (x_hand = y_hand x z_hand, i.e. -y) wrapping round the
+    grip's -y side to the trigger or through the handle's opening.
     """
-    parts = obj.parts
-    if obj.category in ("drill", "spray_bottle"):
-        g = _unit(parts["grip_axis"])
-        forward = np.asarray(parts["tool_axis"], dtype=np.float64)
-        z = _unit(forward - forward.dot(g) * g)
-        y = -g
-    elif obj.category == "mug":
-        z = _unit(parts["handle_axis"])
-        towards_body = np.array([1.0, 0.0, 0.0])
-        x = _unit(towards_body - towards_body.dot(z) * z)
-        y = np.cross(z, x)
-    else:
+    if obj.category not in ("drill", "spray_bottle", "mug"):
         raise DatasetError(f"{obj.instance_id}: no functional grasp rule for category {obj.category!r}")
-    x = np.cross(y, z)
-    return np.column_stack([x, y, z])
+    g = _unit(obj.parts["grip_axis"])
+    forward = np.asarray(obj.parts.get("tool_axis", [1.0, 0.0, 0.0]), dtype=np.float64)
+    z = _unit(forward - forward.dot(g) * g)
+    y = -g
+    return np.column_stack([np.cross(y, z), y, z])
 
 
 def index_target(obj: GeneratedObject) -> np.ndarray:
@@ -265,10 +256,11 @@ _PALM_GRID = np.array(
 _CAPSULE_SAMPLES = np.linspace(0.0, 1.0, 6)
 _INDEX = hand.DIGIT_NAMES.index("index")
 PALM_CLEARANCE = 0.002  # wanted gap between palm and object
-CONTACT_TOLERANCE = 0.002  # a digit touches when within this of the surface; deeper is penetration
-# Hand rotations about the functional axis that keep the grasp's function: a pistol grip may roll
-# the palm from the grip's back to its side; a mug grasp keeps the thumb roughly on the handle's top.
-ROLL_LIMIT_DEG = {"drill": 90.0, "spray_bottle": 90.0, "mug": 30.0}
+CONTACT_TOLERANCE = 0.002  # a digit touches when within this of the surface
+PENETRATION_LIMIT = 0.003  # candidates with a digit deeper than this inside the object rank last
+# Hand rotations about the grip axis that keep the grasp's function: a pistol grip may roll the
+# palm from the grip's back to its side; on a mug handle the palm stays on the outer bar.
+ROLL_LIMIT_DEG = {"drill": 90.0, "spray_bottle": 90.0, "mug": 45.0}
 ROLL_STEP_DEG = 10.0
 ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
 PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
@@ -310,9 +302,8 @@ def _rotation_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
 
 
 def functional_axis(obj: GeneratedObject) -> np.ndarray:
-    """The axis the hand may roll about without changing the grasp's function: the grip axis
-    (drill, spray bottle) or the handle axis (mug)."""
-    return _unit(obj.parts["handle_axis" if obj.category == "mug" else "grip_axis"])
+    """The axis the hand may roll about without changing the grasp's function: the grip axis."""
+    return _unit(obj.parts["grip_axis"])
 
 
 def _close_digits(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints: np.ndarray):
@@ -356,15 +347,15 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
 
     1. Scan the hand's roll about :func:`functional_axis` (from the nominal
        :func:`functional_frame`) and the index flexion; each pair fixes the hand position (index
-       tip on the target). Candidates: palm and index not penetrating, palm within
-       ``PALM_CONTACT_BAND`` of the object.
+       tip on the target). Candidates: palm and index not penetrating, no open digit deeper than
+       ``PENETRATION_LIMIT``, palm within ``PALM_CONTACT_BAND`` of the object.
     2. For every candidate close the middle, ring+little and thumb until they touch
        (:func:`_close_digits`).
-    3. Keep the candidate with the most digits in contact, then the palm closest to
-       ``PALM_CLEARANCE`` (a small penalty favours the nominal roll).
-    If no candidate has the palm near the object (the mug: the index cannot reach the opening's
-    centre with the palm on the handle), the closest feasible palm is taken. Returns the grasp and
-    a report: roll, palm gap, index tip error, contacts, worst digit clearance.
+    3. Keep the candidate without a digit deeper than ``PENETRATION_LIMIT`` in the object, with the
+       most digits in contact, then the palm closest to ``PALM_CLEARANCE`` (a small penalty
+       favours the nominal roll).
+    If no candidate has the palm near the object, the closest feasible palms are used. Returns
+    the grasp and a report: roll, palm gap, index tip error, contacts, worst digit clearance.
     """
     surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
     target = index_target(obj)
@@ -380,8 +371,9 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
     tips = hand.finger_points(joints)["tip"][:, _INDEX]  # [Q, 3]
     pos = target - np.einsum("rij,qj->rqi", frames, tips)  # [R, Q, 3]
     gap = _palm_gap(surface, frames[:, None], pos)
-    index_clear = _capsule_clearance(surface, frames[:, None], pos, joints, [_INDEX])[..., 0]
-    feasible = (gap >= 0.0) & (index_clear >= -CONTACT_TOLERANCE)
+    open_clear = _capsule_clearance(surface, frames[:, None], pos, joints, range(5))  # others open
+    feasible = (gap >= 0.0) & (open_clear[..., _INDEX] >= -CONTACT_TOLERANCE)
+    feasible &= open_clear.min(axis=-1) >= -PENETRATION_LIMIT  # the hand can open there
     cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(rolls)[:, None]
     cost = np.where(feasible, cost, np.inf)
     near = np.argwhere(feasible & (gap <= PALM_CONTACT_BAND))
@@ -394,7 +386,9 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
     near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
     r, q = near[:, 0], near[:, 1]
     closed, contacts = _close_digits(surface, frames[r], pos[r, q], joints[q])
-    k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1)))[0])
+    worst = _capsule_clearance(surface, frames[r], pos[r, q], closed, range(5)).min(axis=1)
+    penetrating = worst < -PENETRATION_LIMIT  # e.g. a digit already inside the object when open
+    k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1), penetrating))[0])
     frame, hand_pos, best = frames[r[k]], pos[r[k], q[k]], closed[k]
 
     tip = frame @ hand.finger_points(best)["tip"][_INDEX] + hand_pos

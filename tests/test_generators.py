@@ -144,6 +144,10 @@ def test_mug_handle_has_a_through_hole_at_minus_x(dataset):
         assert sdf(obj, obj.parts["grip_center"])[0] < 0.0, (
             f"{obj.instance_id}: grip centre not in the handle"
         )
+        grip_axis = np.asarray(obj.parts["grip_axis"])  # along the handle's outer bar, upwards
+        assert grip_axis[1] == 0.0 and np.degrees(np.arccos(grip_axis[2])) < 35, obj.instance_id
+        on_bar = np.asarray(obj.parts["grip_center"]) + 0.01 * grip_axis
+        assert sdf(obj, on_bar)[0] < 0.0, f"{obj.instance_id}: grip axis leaves the bar"
 
 
 def test_mug_is_hollow_with_a_floor(dataset):

@@ -161,15 +161,9 @@ def test_functional_frames_are_rotations_with_the_right_semantics():
         frame = functional_frame(obj)
         np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-12)
         assert np.linalg.det(frame) == pytest.approx(1.0)
-        thumb_side = -frame[:, 1]
-        if category == "mug":
-            assert thumb_side[2] == pytest.approx(1.0)  # thumb on top of the handle
-            np.testing.assert_allclose(
-                frame[:, 2], obj.parts["handle_axis"]
-            )  # fingers close through the hole
-        else:
-            np.testing.assert_allclose(thumb_side, obj.parts["grip_axis"])  # thumb towards the body/head
-            assert frame[:, 2][0] > 0.9  # palm facing the tool tip (behind the grip)
+        np.testing.assert_allclose(-frame[:, 1], obj.parts["grip_axis"])  # thumb side up the grip
+        assert frame[:, 2][0] > 0.9  # palm behind the grip / handle bar, facing +x
+        assert frame[:, 0][1] < -0.9  # fingers wrap round the grip's -y side
 
 
 def test_auto_grasps_are_valid_and_consistent(auto):
@@ -196,9 +190,7 @@ def test_auto_grasps_are_valid_and_consistent(auto):
 
 def test_auto_explicit_grasps_hold_the_object(auto):
     for iid, (obj, _, explicit, report) in auto.items():
-        # Palm against the grip; beside the handle for a mug (the index cannot reach the opening's
-        # centre with the palm on the handle, docs/dataset-generators.md).
-        assert 0.0 <= report["palm_gap"] <= (0.04 if obj.category == "mug" else 0.006), (iid, report)
+        assert 0.0 <= report["palm_gap"] <= 0.006, (iid, report)  # palm against the grip / handle
         assert report["min_clearance"] > -0.003, (iid, report)  # no digit deeper than 3 mm
         assert report["contacts"]["middle"] and report["contacts"]["ring_little"], (iid, report)
         if obj.category == "drill":
@@ -206,12 +198,10 @@ def test_auto_explicit_grasps_hold_the_object(auto):
         lo, hi = hand.ACTUATED_RANGE[:, 0], hand.ACTUATED_RANGE[:, 1]
         assert np.all(np.array(explicit.joints) >= lo) and np.all(np.array(explicit.joints) <= hi)
         rot = Rotation.from_quat(explicit.hand_quat, scalar_first=True).as_matrix()
-        if obj.category != "mug":  # fingers wrap the grip: index, middle, ring clearly flexed
-            assert min(explicit.joints[2:]) > 0.6, (iid, explicit.joints)
-            assert rot[:, 1] @ obj.parts["grip_axis"] < -0.9  # thumb side stays towards the body/head
-        else:
-            assert -rot[:, 1] @ [0.0, 0.0, 1.0] > 0.85  # thumb side up: on top of the handle
-            assert explicit.joints[2] > 0.5  # the index hooks into the opening
+        assert min(explicit.joints[2:]) > 0.6, (iid, explicit.joints)  # fingers wrap the grip
+        assert rot[:, 1] @ obj.parts["grip_axis"] < -0.9  # thumb side stays up the grip (roll only)
+        if obj.category == "mug":
+            assert explicit.joints[2] > 1.2, (iid, explicit.joints)  # index curled through the opening
 
 
 def test_constraint_grasp_schema_dataclass_is_what_parse_returns():

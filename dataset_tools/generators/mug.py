@@ -84,6 +84,7 @@ def build(rng: np.random.Generator) -> Built:
 
     # The hole at mid-height: between the wall and the tube's inner edge.
     x_mid_tube = float(np.interp(z_mid, z_path[::-1], x_path[::-1]))
+    slope = float(np.interp(z_mid, z_path[::-1], np.gradient(x_path, z_path)[::-1]))  # dx/dz of the bar
     x_inner_edge = x_mid_tube + tube_r
     x_wall = -float(radius(z_mid))
     opening = np.array([(x_inner_edge + x_wall) / 2.0, 0.0, z_mid])
@@ -92,9 +93,9 @@ def build(rng: np.random.Generator) -> Built:
     return Built(
         solid=solid,
         points={"handle_opening_center": opening, "grip_center": np.array([x_mid_tube, 0.0, z_mid])},
-        # Fingers pass through the hole along +y for a right hand with the thumb on top of the handle
-        # and the palm facing +y (docs/dataset-generators.md derives it).
-        directions={"handle_axis": np.array([0.0, 1.0, 0.0])},
+        # A right hand wrapping the handle's outer bar (palm outside, thumb on top) passes its
+        # fingers round the bar's -y side into the hole along +y (docs/dataset-generators.md).
+        directions={"handle_axis": np.array([0.0, 1.0, 0.0]), "grip_axis": np.array([slope, 0.0, 1.0])},
         heights={"rim_height": height},
         params=p.params,
     )
