@@ -58,7 +58,9 @@ class MjHand:
             joints = [model.joint(name).id for name in joint_names]
         self.joint_ids = joints
         self.joint_names = [model.joint(j).name for j in joints]
-        self.joint_range = np.array([model.jnt_range[j] for j in joints], dtype=np.float64).reshape(-1, 2)
+        # unlimited hinges (range 0 0) get one turn either way, so sliders stay usable
+        self.joint_range = np.array([model.jnt_range[j] if model.jnt_limited[j] else (-np.pi, np.pi) for j in joints],
+                                    dtype=np.float64).reshape(-1, 2)
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in joints], dtype=np.int64)
         self.couplings = [
             (int(model.jnt_qposadr[model.eq_obj1id[e]]), int(model.jnt_qposadr[model.eq_obj2id[e]]),

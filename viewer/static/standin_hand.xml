@@ -4,6 +4,7 @@
      thumb opposition, thumb flexion, index, middle, ring (little coupled to ring); distal joints
      coupled to their proximal joint. Sites tip_<finger> and mid_<finger>. -->
 <mujoco model="standin_hand">
+  <compiler angle="radian"/>
   <default>
     <joint type="hinge" axis="0 -1 0" range="0 1.6" damping="0.1"/>
     <geom type="capsule" size="0.009" rgba="0.85 0.75 0.65 1" mass="0.02"/>
@@ -53,7 +54,7 @@
           <site name="tip_little" pos="0.034 0 0"/>
         </body>
       </body>
-      <body name="thumb_base" pos="-0.01 -0.045 0" euler="0 0 -60">
+      <body name="thumb_base" pos="-0.01 -0.045 0" euler="0 0 -1.0472">
         <joint name="thumb_opp" axis="1 0 0" range="0 1.6"/>
         <geom fromto="0 0 0 0.03 0 0"/>
         <body name="thumb_prox" pos="0.03 0 0">
