@@ -9,7 +9,7 @@ SYSTAMP := $(VENV)/.system-stamp
 export MPLBACKEND := Agg
 export JAX_PLATFORMS ?= cpu
 
-.PHONY: setup system-deps test test-all demo lint bench clean-venv
+.PHONY: setup system-deps test test-all demo lint bench clean-venv screenshots
 
 setup: $(STAMP) $(SYSTAMP)
 
@@ -40,6 +40,10 @@ demo: setup
 	$(FCG) --version
 	$(FCG) train --preset smoke --dry-run
 	$(FCG) runs ls
+
+# Re-take the viewer screenshots in docs/ (the browser tests, copying their screenshots).
+screenshots: setup
+	FCG_SCREENSHOTS_DIR=docs $(PY) -m pytest -q tests/test_viewer_browser.py -m browser
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import sys
 
-import typer
-
 import fcg
+import typer
 from fcg.errors import FcgError
 
 app = typer.Typer(
@@ -38,9 +37,11 @@ def _root(
 def _mount() -> None:
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
+    from fcg.viewer.cli import register as register_viewer
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
     register_train(app)
+    register_viewer(app)  # `fcg view`, and `fcg annotate` until it moves under `fcg dataset`
 
 
 _mount()

@@ -16,8 +16,13 @@ from fcg.record.poses import compose, mat_to_quat, quat_mul, quat_rotate, relati
 from fcg.record.scene import scene_from_model
 from scipy.spatial.transform import Rotation
 
-META = {"run_id": "20261213-000000-000000-abcd", "checkpoint": "ckpt_100", "dataset_hash": "d41d8c",
-        "object_instance": "mug/mug_000", "seed": 7}
+META = {
+    "run_id": "20261213-000000-000000-abcd",
+    "checkpoint": "ckpt_100",
+    "dataset_hash": "d41d8c",
+    "object_instance": "mug/mug_000",
+    "seed": 7,
+}
 TERMS = ("r_hp", "r_hr", "r_hj", "r_ip", "r_reach", "r_hold", "r_orient", "r_MP", "r_lift", "r_T")
 
 
@@ -30,17 +35,31 @@ def _simulate(model, steps: int, seed: int):
         data.ctrl[:] = rng.uniform(0, 1.5, model.nu)
         data.qpos[model.joint("arm_yaw").qposadr[0]] = 0.02 * k
         mujoco.mj_step(model, data, nstep=4)
-        out.append(dict(
-            body_pos=data.xpos.copy(), body_quat=data.xquat.copy(), qpos=data.qpos.copy(),
-            action=rng.uniform(-1, 1, 11), observation=rng.normal(size=23),
-            rewards={t: float(rng.normal()) for t in TERMS},
-            success=k == steps - 1, terminated=False, truncated=k == steps - 1,
-            target={"kind": "explicit", "hand_pos": [0.6, 0.0, 0.55], "hand_quat": [0, 1, 0, 0],
-                    "joints": [0.2, 0.3, 0.4, 0.5, 0.6]} if seed % 2 == 0 else
-                   {"kind": "constraint", "index_tip": [0.62, 0.01, 0.5], "hand_quat": [1, 0, 0, 0]},
-            sdf_points=rng.normal(size=(10, 3)), sdf_distances=rng.normal(size=10) * 0.01,
-            hold_points=rng.normal(size=(6, 3)), stage=k // 3,
-        ))
+        out.append(
+            dict(
+                body_pos=data.xpos.copy(),
+                body_quat=data.xquat.copy(),
+                qpos=data.qpos.copy(),
+                action=rng.uniform(-1, 1, 11),
+                observation=rng.normal(size=23),
+                rewards={t: float(rng.normal()) for t in TERMS},
+                success=k == steps - 1,
+                terminated=False,
+                truncated=k == steps - 1,
+                target={
+                    "kind": "explicit",
+                    "hand_pos": [0.6, 0.0, 0.55],
+                    "hand_quat": [0, 1, 0, 0],
+                    "joints": [0.2, 0.3, 0.4, 0.5, 0.6],
+                }
+                if seed % 2 == 0
+                else {"kind": "constraint", "index_tip": [0.62, 0.01, 0.5], "hand_quat": [1, 0, 0, 0]},
+                sdf_points=rng.normal(size=(10, 3)),
+                sdf_distances=rng.normal(size=10) * 0.01,
+                hold_points=rng.normal(size=(6, 3)),
+                stage=k // 3,
+            )
+        )
     return out
 
 
@@ -106,8 +125,22 @@ def test_scene_description_matches_model(tmp_path):
 
 
 # Required fields per Foxglove's published JSON schemas (foxglove-sdk schemas/jsonschema).
-_ENTITY_REQUIRED = ["timestamp", "frame_id", "id", "lifetime", "frame_locked", "metadata", "arrows", "cubes",
-                    "spheres", "cylinders", "lines", "triangles", "texts", "models"]
+_ENTITY_REQUIRED = [
+    "timestamp",
+    "frame_id",
+    "id",
+    "lifetime",
+    "frame_locked",
+    "metadata",
+    "arrows",
+    "cubes",
+    "spheres",
+    "cylinders",
+    "lines",
+    "triangles",
+    "texts",
+    "models",
+]
 _TRANSFORM_REQUIRED = ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]
 
 
@@ -131,11 +164,15 @@ def test_foxglove_schema_names_and_fields(tmp_path):
     for entity in messages["/scene"]["entities"]:
         assert sorted(entity) == sorted(_ENTITY_REQUIRED)
         for cube in entity["cubes"]:
-            assert sorted(cube) == ["color", "pose", "size"] and sorted(cube["pose"]["orientation"]) == list("wxyz")
+            assert sorted(cube) == ["color", "pose", "size"] and sorted(cube["pose"]["orientation"]) == list(
+                "wxyz"
+            )
         for tri in entity["triangles"]:
             assert sorted(tri) == ["color", "colors", "indices", "points", "pose"]
     transforms = messages["/tf"]["transforms"]
-    assert all(sorted(t) == sorted(_TRANSFORM_REQUIRED) and t["parent_frame_id"] == "world" for t in transforms)
+    assert all(
+        sorted(t) == sorted(_TRANSFORM_REQUIRED) and t["parent_frame_id"] == "world" for t in transforms
+    )
     frames_with_geoms = {e["frame_id"] for e in messages["/scene"]["entities"]} - {"world"}
     assert frames_with_geoms <= {t["child_frame_id"] for t in transforms}
 
@@ -221,7 +258,9 @@ def test_hand_fk_applies_couplings_and_places_by_site():
     assert ring.sites["tip_little"][2] > 0.03  # little follows ring through its coupling
     q = Rotation.from_euler("zyx", [0.3, -0.2, 0.5]).as_quat(scalar_first=True)
     moved = hand.pose([0.1, 0.2, 0.3], q, [0, 0, np.pi / 2, 0, 0])
-    expected = np.array([0.1, 0.2, 0.3]) + Rotation.from_quat(q, scalar_first=True).apply(flexed.sites["tip_index"])
+    expected = np.array([0.1, 0.2, 0.3]) + Rotation.from_quat(q, scalar_first=True).apply(
+        flexed.sites["tip_index"]
+    )
     np.testing.assert_allclose(moved.sites["tip_index"], expected, atol=1e-9)
     with pytest.raises(RecordingError, match="expected 5"):
         hand.pose([0, 0, 0], [1, 0, 0, 0], [0, 0])

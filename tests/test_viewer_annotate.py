@@ -28,8 +28,12 @@ def make_dataset(root, instances=("mug/mug_000", "drill/drill_000"), voxel=0.005
         trimesh.creation.box(extents=2 * HALF).export(folder / "visual.obj")
         axis = np.arange(-0.25, 0.25 + 1e-9, voxel)
         grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1)
-        np.savez(folder / "sdf.npz", sdf=box_sdf(grid).astype(np.float32), origin=np.full(3, axis[0]),
-                 voxel_size=np.float32(voxel))
+        np.savez(
+            folder / "sdf.npz",
+            sdf=box_sdf(grid).astype(np.float32),
+            origin=np.full(3, axis[0]),
+            voxel_size=np.float32(voxel),
+        )
     return root
 
 
@@ -104,7 +108,11 @@ def test_save_writes_validated_grasps_and_reload_restores(app, tmp_path):
     assert on_disk["explicit"]["hand_pos"] == [0.01, -0.02, 0.15]
     assert on_disk["explicit"]["joints"][0] == pytest.approx(0.5)
     assert on_disk["constraint"] == {"index_tip": [0.03, 0.0, 0.05], "hand_quat": [0.0, 1.0, 0.0, 0.0]}
-    assert sorted(p.name for p in app.grasps_path.parent.iterdir()) == ["grasps.json", "sdf.npz", "visual.obj"]
+    assert sorted(p.name for p in app.grasps_path.parent.iterdir()) == [
+        "grasps.json",
+        "sdf.npz",
+        "visual.obj",
+    ]
     # far away: refused, the saved file stays as it was
     app.hand_gizmo.position = (3.0, 0.0, 0.0)
     assert app.save() is None and "Not saved" in app.status_md.content
@@ -121,8 +129,14 @@ def test_validate_grasps_rejects_bad_input(tmp_path):
     assert validate_grasps(ok, "g.json")["explicit"]["hand_quat"] == [1.0, 0.0, 0.0, 0.0]
     bad_cases = [
         ({}, "expected an object"),
-        ({"explicit": {"hand_pos": [0, 0], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}}, "hand_pos must be 3"),
-        ({"explicit": {"hand_pos": [0, 0, float("nan")], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}}, "finite"),
+        (
+            {"explicit": {"hand_pos": [0, 0], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}},
+            "hand_pos must be 3",
+        ),
+        (
+            {"explicit": {"hand_pos": [0, 0, float("nan")], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}},
+            "finite",
+        ),
         ({"constraint": {"index_tip": [0, 0, 0], "hand_quat": [0, 0, 0, 0]}}, "not a unit quaternion"),
         ({"constraint": {"index_tip": [5, 0, 0], "hand_quat": [1, 0, 0, 0]}}, "from the object"),
         ({"constraint": {"index_tip": [0, 0, 0]}}, "exactly the keys"),
@@ -132,8 +146,9 @@ def test_validate_grasps_rejects_bad_input(tmp_path):
         with pytest.raises(DatasetError, match=f"g.json.*{message}"):
             validate_grasps(grasps, "g.json")
     with pytest.raises(DatasetError, match=r"joints\[1\]"):
-        validate_grasps({"explicit": {**ok["explicit"], "joints": [0, 2.0, 0, 0, 0]}}, "g.json",
-                        np.array([[0, 1.6]] * 5))
+        validate_grasps(
+            {"explicit": {**ok["explicit"], "joints": [0, 2.0, 0, 0, 0]}}, "g.json", np.array([[0, 1.6]] * 5)
+        )
     path = tmp_path / "grasps.json"
     save_grasps(path, ok)
     assert load_grasps(path) == validate_grasps(ok, "x")
@@ -145,10 +160,17 @@ def test_validate_grasps_rejects_bad_input(tmp_path):
 def test_sdf_grid_trilinear_and_outside(tmp_path):
     axis = np.arange(5) * 0.01
     gx, gy, gz = np.meshgrid(axis, axis, axis, indexing="ij")
-    np.savez(tmp_path / "sdf.npz", sdf=(gx + 2 * gy - gz - 0.01).astype(np.float32), origin=np.zeros(3), voxel_size=0.01)
+    np.savez(
+        tmp_path / "sdf.npz",
+        sdf=(gx + 2 * gy - gz - 0.01).astype(np.float32),
+        origin=np.zeros(3),
+        voxel_size=0.01,
+    )
     grid = SdfGrid.load(tmp_path / "sdf.npz")
     pts = np.array([[0.013, 0.021, 0.037], [0.0, 0.0, 0.0], [0.04, 0.04, 0.04]])
-    np.testing.assert_allclose(grid(pts), pts[:, 0] + 2 * pts[:, 1] - pts[:, 2] - 0.01, atol=1e-6)  # linear: exact
+    np.testing.assert_allclose(
+        grid(pts), pts[:, 0] + 2 * pts[:, 1] - pts[:, 2] - 0.01, atol=1e-6
+    )  # linear: exact
     far = grid(np.array([[0.1, 0.02, 0.02]]))[0]  # 6 cm beyond the x = 0.04 face
     assert far == pytest.approx(0.04 + 0.04 - 0.02 - 0.01 + 0.06, abs=1e-6)
     np.savez(tmp_path / "bad.npz", sdf=np.zeros((4, 4)), origin=np.zeros(3), voxel_size=0.01)

@@ -73,9 +73,12 @@ def test_explicit_target_shows_ghost_and_success_label(app):
     for group in app.ghost.groups:
         hits = np.flatnonzero(group.frame_index == palm)
         if hits.size:
-            expected, _ = compose(np.asarray(ghost["positions"][ghost["frames"].index("palm")]),
-                                  np.asarray(ghost["quats"][ghost["frames"].index("palm")]), palm_geom.pos,
-                                  palm_geom.quat)
+            expected, _ = compose(
+                np.asarray(ghost["positions"][ghost["frames"].index("palm")]),
+                np.asarray(ghost["quats"][ghost["frames"].index("palm")]),
+                palm_geom.pos,
+                palm_geom.quat,
+            )
             np.testing.assert_allclose(group.handle.batched_positions[hits[0]], expected, atol=1e-5)
             assert group.handle.opacity == pytest.approx(0.35)
     assert app.target_frame.visible and not app.target_tip.visible
@@ -148,3 +151,14 @@ def test_resolve_sources_for_files_and_runs(tmp_path):
     bad.write_text("x")
     with pytest.raises(RecordingError, match="x.txt"):
         resolve_sources(bad)
+
+
+def test_cli_reports_bad_input_as_one_line(tmp_path, capsys):
+    from fcg.cli import main
+
+    for argv in (["view", str(tmp_path / "missing.mcap")], ["annotate", str(tmp_path / "no_dataset")]):
+        with pytest.raises(SystemExit) as exit_info:
+            main(argv)
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and str(tmp_path) in err and "\n" not in err

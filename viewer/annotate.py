@@ -55,8 +55,10 @@ def resolve_instance(instances: dict[str, Path], wanted: str) -> str:
     matches = [k for k in instances if k.split("/", 1)[1] == wanted]
     if len(matches) == 1:
         return matches[0]
-    raise DatasetError(f"instance {wanted!r}: {'ambiguous' if matches else 'not in the dataset'} "
-                       f"(known: {', '.join(list(instances)[:8])})")
+    raise DatasetError(
+        f"instance {wanted!r}: {'ambiguous' if matches else 'not in the dataset'} "
+        f"(known: {', '.join(list(instances)[:8])})"
+    )
 
 
 def load_hand_model(xml: str | Path | None = None) -> Any:
@@ -90,7 +92,9 @@ class _HandSurface:
         frame_idx, pts = [], []
         for k, (geom, mesh) in enumerate(meshes):
             count = max(8, int(MAX_SURFACE_POINTS * mesh.area / total_area))
-            samples, _ = trimesh.sample.sample_surface(mesh, count, seed=k)  # fixed seed: same check every time
+            samples, _ = trimesh.sample.sample_surface(
+                mesh, count, seed=k
+            )  # fixed seed: same check every time
             local = np.concatenate([np.asarray(mesh.vertices), samples])
             body_pts, _ = compose(geom.pos, geom.quat, local, np.tile(geom.quat, (len(local), 1)))
             pts.append(body_pts)
@@ -98,16 +102,23 @@ class _HandSurface:
         self.points, self.frame_index = np.concatenate(pts), np.concatenate(frame_idx)
 
     def world(self, body_pos: np.ndarray, body_quat: np.ndarray) -> np.ndarray:
-        pos, _ = compose(body_pos[self.frame_index], body_quat[self.frame_index], self.points,
-                         body_quat[self.frame_index])
+        pos, _ = compose(
+            body_pos[self.frame_index], body_quat[self.frame_index], self.points, body_quat[self.frame_index]
+        )
         return pos
 
 
 class AnnotateApp:
     """The annotation server; GUI handles are attributes so tests can drive it server-side."""
 
-    def __init__(self, dataset: str | Path, instance: str | None = None, hand_model: Any = None,
-                 host: str = "127.0.0.1", port: int = 8080):
+    def __init__(
+        self,
+        dataset: str | Path,
+        instance: str | None = None,
+        hand_model: Any = None,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+    ):
         import viser
 
         self.dataset = Path(dataset)
@@ -125,12 +136,17 @@ class AnnotateApp:
         self._shown: GraspState | None = None
         self.feedback: dict[str, Any] = {}
         self.hand_renderer = SceneRenderer(self.server, hand_scene, "/hand", frames=self.hand.body_names)
-        self.hand_gizmo = self.server.scene.add_transform_controls("/hand_gizmo", scale=0.12, depth_test=False)
+        self.hand_gizmo = self.server.scene.add_transform_controls(
+            "/hand_gizmo", scale=0.12, depth_test=False
+        )
         self.hand_gizmo.on_update(lambda event: self.on_hand_gizmo(event.phase))
         self.target_gizmo = self.server.scene.add_transform_controls(
-            "/index_target", scale=0.06, disable_rotations=True, depth_test=False)
+            "/index_target", scale=0.06, disable_rotations=True, depth_test=False
+        )
         self.target_gizmo.on_update(lambda event: self.on_target_gizmo(event.phase))
-        self.target_marker = self.server.scene.add_icosphere("/index_target/marker", radius=0.006, color=(255, 120, 0))
+        self.target_marker = self.server.scene.add_icosphere(
+            "/index_target/marker", radius=0.006, color=(255, 120, 0)
+        )
         self.object_handle = None
         self._build_gui()
         self.load_instance(first)
@@ -139,11 +155,17 @@ class AnnotateApp:
     def _build_gui(self) -> None:
         gui = self.server.gui
         self.instance_picker = gui.add_dropdown("Instance", options=list(self.instances))
-        self.instance_picker.on_update(lambda _: None if self._loading else self.load_instance(self.instance_picker.value))
+        self.instance_picker.on_update(
+            lambda _: None if self._loading else self.load_instance(self.instance_picker.value)
+        )
         with gui.add_folder("Finger joints (rad)"):
             self.joint_sliders = []
-            for k, (name, (lo, hi)) in enumerate(zip(self.hand.joint_names, self.hand.joint_range, strict=True)):
-                slider = gui.add_slider(name, min=float(lo), max=float(hi), step=0.01, initial_value=float(lo))
+            for k, (name, (lo, hi)) in enumerate(
+                zip(self.hand.joint_names, self.hand.joint_range, strict=True)
+            ):
+                slider = gui.add_slider(
+                    name, min=float(lo), max=float(hi), step=0.01, initial_value=float(lo)
+                )
                 slider.on_update(lambda _, k=k: self.on_joint_slider(k))
                 self.joint_sliders.append(slider)
         with gui.add_folder("Index fingertip target"):
@@ -165,10 +187,12 @@ class AnnotateApp:
         return self.instances[self.instance_key] / "grasps.json"
 
     def state(self) -> GraspState:
-        return GraspState(tuple(float(v) for v in self.hand_gizmo.position),
-                          tuple(float(v) for v in quat_normalize(np.asarray(self.hand_gizmo.wxyz))),
-                          tuple(float(s.value) for s in self.joint_sliders),
-                          tuple(float(v) for v in self.target_gizmo.position))
+        return GraspState(
+            tuple(float(v) for v in self.hand_gizmo.position),
+            tuple(float(v) for v in quat_normalize(np.asarray(self.hand_gizmo.wxyz))),
+            tuple(float(s.value) for s in self.joint_sliders),
+            tuple(float(v) for v in self.target_gizmo.position),
+        )
 
     def set_state(self, state: GraspState) -> None:
         self._loading = True
@@ -208,8 +232,14 @@ class AnnotateApp:
             state = self._default_state()
             if "explicit" in grasps:
                 e = grasps["explicit"]
-                state = replace(state, hand_pos=tuple(e["hand_pos"]), hand_quat=tuple(e["hand_quat"]),
-                                joints=tuple(np.clip(e["joints"], self.hand.joint_range[:, 0], self.hand.joint_range[:, 1])))
+                state = replace(
+                    state,
+                    hand_pos=tuple(e["hand_pos"]),
+                    hand_quat=tuple(e["hand_quat"]),
+                    joints=tuple(
+                        np.clip(e["joints"], self.hand.joint_range[:, 0], self.hand.joint_range[:, 1])
+                    ),
+                )
             if "constraint" in grasps:
                 state = replace(state, index_tip=tuple(grasps["constraint"]["index_tip"]))
                 if "explicit" not in grasps:
@@ -218,12 +248,18 @@ class AnnotateApp:
                 tip = self.hand.pose(state.hand_pos, state.hand_quat, state.joints).sites.get("tip_index")
                 state = replace(state, index_tip=tuple(tip)) if tip is not None else state
             self.set_state(state)
-            self.status_md.content = (f"`{key}`: {'loaded ' + self.grasps_path.name if grasps else 'no annotation yet'}")
+            self.status_md.content = (
+                f"`{key}`: {'loaded ' + self.grasps_path.name if grasps else 'no annotation yet'}"
+            )
 
     def _default_state(self) -> GraspState:
         top = float(self._object_bounds[1][2])
-        return GraspState((0.0, 0.0, top + 0.08), PALM_DOWN, tuple(float(lo) for lo in self.hand.joint_range[:, 0]),
-                          (0.0, 0.0, top))
+        return GraspState(
+            (0.0, 0.0, top + 0.08),
+            PALM_DOWN,
+            tuple(float(lo) for lo in self.hand.joint_range[:, 0]),
+            (0.0, 0.0, top),
+        )
 
     def _show_object(self, visual: Path) -> None:
         import trimesh
@@ -235,8 +271,12 @@ class AnnotateApp:
         if self.object_handle is not None:
             self.object_handle.remove()
         self.object_handle = self.server.scene.add_mesh_simple(
-            "/object", vertices=np.asarray(mesh.vertices, dtype=np.float32), faces=np.asarray(mesh.faces, dtype=np.uint32),
-            color=(110, 150, 210), opacity=0.85)
+            "/object",
+            vertices=np.asarray(mesh.vertices, dtype=np.float32),
+            faces=np.asarray(mesh.faces, dtype=np.uint32),
+            color=(110, 150, 210),
+            opacity=0.85,
+        )
         self._object_bounds = np.asarray(mesh.bounds)
         centre = self._object_bounds.mean(axis=0)
         self.server.initial_camera.look_at = tuple(centre)
@@ -284,14 +324,22 @@ class AnnotateApp:
             pose = self.hand.pose(state.hand_pos, state.hand_quat, state.joints)
             self.hand_renderer.set_poses(pose.body_pos, pose.body_quat)
             names = sorted(n for n in pose.sites if n.startswith(("tip_", "mid_")))
-            distances = dict(zip(names, self.sdf(np.array([pose.sites[n] for n in names])), strict=True)) if names else {}
+            distances = (
+                dict(zip(names, self.sdf(np.array([pose.sites[n] for n in names])), strict=True))
+                if names
+                else {}
+            )
             surface = self.sdf(self.surface.world(pose.body_pos, pose.body_quat))
             inside = surface < -PENETRATION_TOLERANCE
             tip = pose.sites.get("tip_index")
             self.feedback = {
-                "distances": distances, "tips": {n: pose.sites[n] for n in names},
-                "penetrating_points": int(inside.sum()), "deepest": float(-surface.min()) if inside.any() else 0.0,
-                "index_to_target": float(np.linalg.norm(np.asarray(state.index_tip) - tip)) if tip is not None else None,
+                "distances": distances,
+                "tips": {n: pose.sites[n] for n in names},
+                "penetrating_points": int(inside.sum()),
+                "deepest": float(-surface.min()) if inside.any() else 0.0,
+                "index_to_target": float(np.linalg.norm(np.asarray(state.index_tip) - tip))
+                if tip is not None
+                else None,
             }
             rows = ["| site | signed distance |", "|---|---|"]
             rows += [f"| {n} | {1000 * d:+.1f} mm |" for n, d in distances.items()]
@@ -300,23 +348,33 @@ class AnnotateApp:
             self.feedback_md.content = "\n".join(rows)
             self.warning_md.content = (
                 f"**Penetration:** {self.feedback['penetrating_points']} hand surface points inside the object, "
-                f"deepest {1000 * self.feedback['deepest']:.1f} mm" if inside.any() else "No penetration.")
+                f"deepest {1000 * self.feedback['deepest']:.1f} mm"
+                if inside.any()
+                else "No penetration."
+            )
             self._shown = state
 
     def save(self) -> dict[str, Any] | None:
         """Validate and write both representations to the instance's ``grasps.json``; None on error."""
         with self._lock:
             state = self.state()
-            grasps = {"explicit": {"hand_pos": list(state.hand_pos), "hand_quat": list(state.hand_quat),
-                                   "joints": list(state.joints)},
-                      "constraint": {"index_tip": list(state.index_tip), "hand_quat": list(state.hand_quat)}}
+            grasps = {
+                "explicit": {
+                    "hand_pos": list(state.hand_pos),
+                    "hand_quat": list(state.hand_quat),
+                    "joints": list(state.joints),
+                },
+                "constraint": {"index_tip": list(state.index_tip), "hand_quat": list(state.hand_quat)},
+            }
             try:
                 saved = save_grasps(self.grasps_path, grasps, self.hand.joint_range)
             except FcgError as exc:
                 self.status_md.content = f"**Not saved:** {exc}"
                 return None
             note = " (with penetration!)" if self.feedback.get("penetrating_points") else ""
-            self.status_md.content = f"Saved `{self.instance_key}/grasps.json`{note} at {time.strftime('%H:%M:%S')}"
+            self.status_md.content = (
+                f"Saved `{self.instance_key}/grasps.json`{note} at {time.strftime('%H:%M:%S')}"
+            )
             return saved
 
     def stop(self) -> None:
@@ -324,8 +382,12 @@ class AnnotateApp:
 
 
 def serve(dataset: Path, instance: str | None, hand_xml: Path | None, host: str, port: int) -> None:
-    app = AnnotateApp(dataset, instance, hand_model=load_hand_model(hand_xml) if hand_xml else None, host=host, port=port)
-    print(f"fcg annotate: http://{host}:{app.server.get_port()}  ({len(app.instances)} instance(s); Ctrl+C to stop)")
+    app = AnnotateApp(
+        dataset, instance, hand_model=load_hand_model(hand_xml) if hand_xml else None, host=host, port=port
+    )
+    print(
+        f"fcg annotate: http://{host}:{app.server.get_port()}  ({len(app.instances)} instance(s); Ctrl+C to stop)"
+    )
     try:
         while True:
             time.sleep(1.0)

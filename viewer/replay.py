@@ -24,8 +24,20 @@ GHOST_COLOR = (60, 200, 110)
 HOLD_COLOR = (250, 200, 40)
 TARGET_COLOR = (255, 120, 0)
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x")
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-            "#bcbd22", "#17becf", "#000000", "#aa3377")
+_PALETTE = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#7f7f7f",
+    "#bcbd22",
+    "#17becf",
+    "#000000",
+    "#aa3377",
+)
 _CURSOR = "#ff0000"
 
 
@@ -34,6 +46,8 @@ def resolve_sources(target: str | Path, runs_root: str | Path = "runs") -> list[
     from fcg.runs.registry import Registry
 
     path = Path(target)
+    if path.suffix == ".mcap" and not path.exists():
+        raise RecordingError(f"{path}: no such recording")
     if path.is_file():
         if path.suffix != ".mcap":
             raise RecordingError(f"{path}: not an .mcap file")
@@ -106,7 +120,9 @@ class ReplayApp:
         gui = self.server.gui
         self.info = gui.add_markdown("")
         self.episode_picker = gui.add_dropdown("Episode", options=self._labels())
-        self.episode_picker.on_update(lambda _: self.select_episode(self._labels().index(self.episode_picker.value)))
+        self.episode_picker.on_update(
+            lambda _: self.select_episode(self._labels().index(self.episode_picker.value))
+        )
         with gui.add_folder("Timeline"):
             self.frame_slider = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0)
             self.frame_slider.on_update(lambda _: self.show_frame(int(self.frame_slider.value)))
@@ -129,8 +145,12 @@ class ReplayApp:
 
     def _build_markers(self) -> None:
         scene = self.server.scene
-        self.target_frame = scene.add_frame("/target/frame", axes_length=0.06, axes_radius=0.003, visible=False)
-        self.target_tip = scene.add_icosphere("/target/index_tip", radius=0.008, color=TARGET_COLOR, visible=False)
+        self.target_frame = scene.add_frame(
+            "/target/frame", axes_length=0.06, axes_radius=0.003, visible=False
+        )
+        self.target_tip = scene.add_icosphere(
+            "/target/index_tip", radius=0.008, color=TARGET_COLOR, visible=False
+        )
         self.sdf_points = None
         self.hold_points = None
         self.event_label = scene.add_label("/event", text="", position=(0.0, 0.0, 0.0), visible=False)
@@ -148,10 +168,12 @@ class ReplayApp:
             if self.episode_picker.value != label:
                 self.episode_picker.value = label
             meta = rec.metadata
-            self.info.content = (f"**{rec.path.name}**{' (truncated)' if rec.truncated else ''}  \n"
-                                 f"run `{meta.get('run_id')}` · checkpoint `{meta.get('checkpoint')}`  \n"
-                                 f"object `{meta.get('object_instance')}` · seed {meta.get('seed')} · "
-                                 f"dataset `{meta.get('dataset_hash')}`")
+            self.info.content = (
+                f"**{rec.path.name}**{' (truncated)' if rec.truncated else ''}  \n"
+                f"run `{meta.get('run_id')}` · checkpoint `{meta.get('checkpoint')}`  \n"
+                f"object `{meta.get('object_instance')}` · seed {meta.get('seed')} · "
+                f"dataset `{meta.get('dataset_hash')}`"
+            )
             self._build_plots(ep)
             self.frame_slider.max = max(ep.n_steps - 1, 1)
             self.frame_slider.disabled = ep.n_steps < 2
@@ -169,7 +191,7 @@ class ReplayApp:
         pos = rec.episodes[0].body_pos[0]
         centre = pos.mean(axis=0) if len(pos) else np.zeros(3)
         self.server.initial_camera.look_at = tuple(centre)
-        self.server.initial_camera.position = tuple(centre + np.array([1.2, -1.2, 0.9]))
+        self.server.initial_camera.position = tuple(centre + np.array([0.8, -0.8, 0.6]))
         self.event_label.position = tuple(centre + np.array([0.0, 0.0, 0.35]))
 
     def _load_ghost(self, ep: Episode) -> None:
@@ -178,8 +200,14 @@ class ReplayApp:
             self.ghost = None
         ghost = next((t["ghost"] for t in ep.targets or [] if t.get("ghost")), None)
         if ghost is not None:
-            self.ghost = SceneRenderer(self.server, self._recording.scene, "/target/ghost", frames=ghost["frames"],
-                                       color=GHOST_COLOR, opacity=0.35)
+            self.ghost = SceneRenderer(
+                self.server,
+                self._recording.scene,
+                "/target/ghost",
+                frames=ghost["frames"],
+                color=GHOST_COLOR,
+                opacity=0.35,
+            )
 
     def _load_points(self, ep: Episode) -> None:
         for attr in ("sdf_points", "hold_points"):
@@ -188,9 +216,13 @@ class ReplayApp:
                 handle.remove()
                 setattr(self, attr, None)
         if ep.sdf_points is not None:
-            self.sdf_points = add_sphere_batch(self.server, "/sdf_points", ep.sdf_points.shape[1], 0.006, (255, 255, 255))
+            self.sdf_points = add_sphere_batch(
+                self.server, "/sdf_points", ep.sdf_points.shape[1], 0.006, (255, 255, 255)
+            )
         if ep.hold_points is not None:
-            self.hold_points = add_sphere_batch(self.server, "/hold_points", ep.hold_points.shape[1], 0.005, HOLD_COLOR)
+            self.hold_points = add_sphere_batch(
+                self.server, "/hold_points", ep.hold_points.shape[1], 0.005, HOLD_COLOR
+            )
 
     def _series(self, ep: Episode) -> tuple[list[str], list[np.ndarray], list[str], list[np.ndarray]]:
         reward_names = (["total"] if ep.reward_total is not None else []) + list(ep.rewards)
@@ -210,15 +242,19 @@ class ReplayApp:
 
         def series(names: list[str]) -> tuple[dict, ...]:
             out = [{"label": "step"}]
-            out += [{"label": n, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5, "spanGaps": True}
-                    for i, n in enumerate(names)]
+            out += [
+                {"label": n, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5, "spanGaps": True}
+                for i, n in enumerate(names)
+            ]
             return (*out, {"label": "now", "stroke": _CURSOR, "width": 2, "points": {"show": False}})
 
         if reward_names:
             self.reward_plot = self.server.gui.add_uplot(
-                cursor_plot_data(x, reward_values, 0), series(reward_names), title="Reward terms", aspect=1.4)
+                cursor_plot_data(x, reward_values, 0), series(reward_names), title="Reward terms", aspect=1.4
+            )
         self.flag_plot = self.server.gui.add_uplot(
-            cursor_plot_data(x, flag_values, 0), series(flag_names), title="Flags and stage", aspect=2.5)
+            cursor_plot_data(x, flag_values, 0), series(flag_names), title="Flags and stage", aspect=2.5
+        )
 
     # ---- frames -------------------------------------------------------------------------------
     def show_frame(self, k: int) -> None:
@@ -277,10 +313,12 @@ class ReplayApp:
             events.append(f"success at step {success} ({ep.time[success]:.2f} s)")
         if terminated is not None:
             events.append(f"terminated at step {terminated} ({ep.time[terminated]:.2f} s)")
-        self.status.content = (f"**step {k} / {ep.n_steps - 1}** · t = {ep.time[k]:.2f} s · stage {stage}  \n"
-                               f"reward {reward} · success {'yes' if ep.success[k] else 'no'} · "
-                               f"terminated {'yes' if ep.terminated[k] else 'no'}  \n"
-                               f"{'; '.join(events) or 'no success or termination in this episode'}")
+        self.status.content = (
+            f"**step {k} / {ep.n_steps - 1}** · t = {ep.time[k]:.2f} s · stage {stage}  \n"
+            f"reward {reward} · success {'yes' if ep.success[k] else 'no'} · "
+            f"terminated {'yes' if ep.terminated[k] else 'no'}  \n"
+            f"{'; '.join(events) or 'no success or termination in this episode'}"
+        )
 
     def _update_plots(self, ep: Episode, k: int) -> None:
         reward_names, reward_values, _, flag_values = self._series(ep)

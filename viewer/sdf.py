@@ -24,7 +24,11 @@ class SdfGrid:
         path = Path(path)
         try:
             with np.load(path) as z:
-                sdf, origin, voxel = np.asarray(z["sdf"], dtype=np.float64), np.asarray(z["origin"], dtype=np.float64), float(z["voxel_size"])
+                sdf, origin, voxel = (
+                    np.asarray(z["sdf"], dtype=np.float64),
+                    np.asarray(z["origin"], dtype=np.float64),
+                    float(z["voxel_size"]),
+                )
         except (OSError, KeyError, ValueError) as exc:
             raise DatasetError(f"{path}: not a readable SDF grid ({exc})") from exc
         if sdf.ndim != 3 or min(sdf.shape) < 2 or origin.shape != (3,) or not voxel > 0:
@@ -45,6 +49,10 @@ class SdfGrid:
         for dx in (0, 1):
             for dy in (0, 1):
                 for dz in (0, 1):
-                    w = (t[:, 0] if dx else 1 - t[:, 0]) * (t[:, 1] if dy else 1 - t[:, 1]) * (t[:, 2] if dz else 1 - t[:, 2])
+                    w = (
+                        (t[:, 0] if dx else 1 - t[:, 0])
+                        * (t[:, 1] if dy else 1 - t[:, 1])
+                        * (t[:, 2] if dz else 1 - t[:, 2])
+                    )
                     value += w * self.sdf[i0[:, 0] + dx, i0[:, 1] + dy, i0[:, 2] + dz]
         return value + outside

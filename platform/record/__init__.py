@@ -9,4 +9,11 @@ from fcg.record.mcap_io import (
     read_recording,
 )
 
-__all__ = ["Episode", "EpisodeWriter", "Recording", "RecordingTruncatedWarning", "read_episodes", "read_recording"]
+__all__ = [
+    "Episode",
+    "EpisodeWriter",
+    "Recording",
+    "RecordingTruncatedWarning",
+    "read_episodes",
+    "read_recording",
+]

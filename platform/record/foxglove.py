@@ -27,10 +27,22 @@ def _num() -> dict[str, str]:
     return {"type": "number"}
 
 
-_TIME = {"type": "object", "title": "time", "properties": {
-    "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_DURATION = {"type": "object", "title": "duration", "properties": {
-    "sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_DURATION = {
+    "type": "object",
+    "title": "duration",
+    "properties": {
+        "sec": {"type": "integer"},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
 _VECTOR3 = _obj("foxglove.Vector3", {"x": _num(), "y": _num(), "z": _num()})
 _POINT3 = _obj("foxglove.Point3", {"x": _num(), "y": _num(), "z": _num()})
 _QUATERNION = _obj("foxglove.Quaternion", {"x": _num(), "y": _num(), "z": _num(), "w": _num()})
@@ -50,16 +62,39 @@ _ENTITY = _obj(
         "id": {"type": "string"},
         "lifetime": _DURATION,
         "frame_locked": {"type": "boolean"},
-        "metadata": _array(_obj("foxglove.KeyValuePair", {"key": {"type": "string"}, "value": {"type": "string"}})),
+        "metadata": _array(
+            _obj("foxglove.KeyValuePair", {"key": {"type": "string"}, "value": {"type": "string"}})
+        ),
         "arrows": {"type": "array"},
         "cubes": _array(_obj("foxglove.CubePrimitive", {"pose": _POSE, "size": _VECTOR3, "color": _COLOR})),
-        "spheres": _array(_obj("foxglove.SpherePrimitive", {"pose": _POSE, "size": _VECTOR3, "color": _COLOR})),
-        "cylinders": _array(_obj("foxglove.CylinderPrimitive", {
-            "pose": _POSE, "size": _VECTOR3, "bottom_scale": _num(), "top_scale": _num(), "color": _COLOR})),
+        "spheres": _array(
+            _obj("foxglove.SpherePrimitive", {"pose": _POSE, "size": _VECTOR3, "color": _COLOR})
+        ),
+        "cylinders": _array(
+            _obj(
+                "foxglove.CylinderPrimitive",
+                {
+                    "pose": _POSE,
+                    "size": _VECTOR3,
+                    "bottom_scale": _num(),
+                    "top_scale": _num(),
+                    "color": _COLOR,
+                },
+            )
+        ),
         "lines": {"type": "array"},
-        "triangles": _array(_obj("foxglove.TriangleListPrimitive", {
-            "pose": _POSE, "points": _array(_POINT3), "color": _COLOR, "colors": _array(_COLOR),
-            "indices": _array({"type": "integer", "minimum": 0})})),
+        "triangles": _array(
+            _obj(
+                "foxglove.TriangleListPrimitive",
+                {
+                    "pose": _POSE,
+                    "points": _array(_POINT3),
+                    "color": _COLOR,
+                    "colors": _array(_COLOR),
+                    "indices": _array({"type": "integer", "minimum": 0}),
+                },
+            )
+        ),
         "texts": {"type": "array"},
         "models": {"type": "array"},
     },
@@ -68,8 +103,12 @@ _ENTITY = _obj(
 SCENE_UPDATE_SCHEMA = _obj(
     SCENE_UPDATE,
     {
-        "deletions": _array(_obj("foxglove.SceneEntityDeletion", {
-            "timestamp": _TIME, "type": {"type": "integer"}, "id": {"type": "string"}})),
+        "deletions": _array(
+            _obj(
+                "foxglove.SceneEntityDeletion",
+                {"timestamp": _TIME, "type": {"type": "integer"}, "id": {"type": "string"}},
+            )
+        ),
         "entities": _array(_ENTITY),
     },
     required=[],
@@ -77,9 +116,20 @@ SCENE_UPDATE_SCHEMA = _obj(
 
 FRAME_TRANSFORMS_SCHEMA = _obj(
     FRAME_TRANSFORMS,
-    {"transforms": _array(_obj("foxglove.FrameTransform", {
-        "timestamp": _TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
-        "translation": _VECTOR3, "rotation": _QUATERNION}))},
+    {
+        "transforms": _array(
+            _obj(
+                "foxglove.FrameTransform",
+                {
+                    "timestamp": _TIME,
+                    "parent_frame_id": {"type": "string"},
+                    "child_frame_id": {"type": "string"},
+                    "translation": _VECTOR3,
+                    "rotation": _QUATERNION,
+                },
+            )
+        )
+    },
     required=[],
 )
 
@@ -112,21 +162,40 @@ def color_dict(rgba: Sequence[float]) -> dict[str, float]:
     return {"r": float(rgba[0]), "g": float(rgba[1]), "b": float(rgba[2]), "a": float(rgba[3])}
 
 
-def frame_transforms(t_ns: int, names: Sequence[str], pos: np.ndarray, quat_wxyz: np.ndarray) -> dict[str, Any]:
+def frame_transforms(
+    t_ns: int, names: Sequence[str], pos: np.ndarray, quat_wxyz: np.ndarray
+) -> dict[str, Any]:
     """One ``foxglove.FrameTransforms`` message: every body's pose in the world frame."""
     stamp = time_dict(t_ns)
-    return {"transforms": [
-        {"timestamp": stamp, "parent_frame_id": WORLD_FRAME, "child_frame_id": name,
-         "translation": vec3(p), "rotation": quat_wxyz_to_dict(q)}
-        for name, p, q in zip(names, pos, quat_wxyz, strict=True)
-    ]}
+    return {
+        "transforms": [
+            {
+                "timestamp": stamp,
+                "parent_frame_id": WORLD_FRAME,
+                "child_frame_id": name,
+                "translation": vec3(p),
+                "rotation": quat_wxyz_to_dict(q),
+            }
+            for name, p, q in zip(names, pos, quat_wxyz, strict=True)
+        ]
+    }
 
 
 def empty_entity(t_ns: int, frame_id: str, entity_id: str) -> dict[str, Any]:
     """A ``foxglove.SceneEntity`` with every required field; callers append primitives."""
     return {
-        "timestamp": time_dict(t_ns), "frame_id": frame_id, "id": entity_id,
-        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True, "metadata": [],
-        "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [], "triangles": [],
-        "texts": [], "models": [],
+        "timestamp": time_dict(t_ns),
+        "frame_id": frame_id,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": True,
+        "metadata": [],
+        "arrows": [],
+        "cubes": [],
+        "spheres": [],
+        "cylinders": [],
+        "lines": [],
+        "triangles": [],
+        "texts": [],
+        "models": [],
     }

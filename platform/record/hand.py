@@ -51,20 +51,28 @@ class MjHand:
         self.bodies = _subtree(model, int(model.site_bodyid[site_id]))
         body_set = set(self.bodies)
         if joint_names is None:
-            joints = [int(model.actuator_trnid[a, 0]) for a in range(model.nu)
-                      if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
-                      and int(model.jnt_bodyid[model.actuator_trnid[a, 0]]) in body_set]
+            joints = [
+                int(model.actuator_trnid[a, 0])
+                for a in range(model.nu)
+                if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                and int(model.jnt_bodyid[model.actuator_trnid[a, 0]]) in body_set
+            ]
         else:
             joints = [model.joint(name).id for name in joint_names]
         self.joint_ids = joints
         self.joint_names = [model.joint(j).name for j in joints]
         # unlimited hinges (range 0 0) get one turn either way, so sliders stay usable
-        self.joint_range = np.array([model.jnt_range[j] if model.jnt_limited[j] else (-np.pi, np.pi) for j in joints],
-                                    dtype=np.float64).reshape(-1, 2)
+        self.joint_range = np.array(
+            [model.jnt_range[j] if model.jnt_limited[j] else (-np.pi, np.pi) for j in joints],
+            dtype=np.float64,
+        ).reshape(-1, 2)
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in joints], dtype=np.int64)
         self.couplings = [
-            (int(model.jnt_qposadr[model.eq_obj1id[e]]), int(model.jnt_qposadr[model.eq_obj2id[e]]),
-             np.array(model.eq_data[e, :5], dtype=np.float64))
+            (
+                int(model.jnt_qposadr[model.eq_obj1id[e]]),
+                int(model.jnt_qposadr[model.eq_obj2id[e]]),
+                np.array(model.eq_data[e, :5], dtype=np.float64),
+            )
             for e in range(model.neq)
             if model.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and model.eq_obj2id[e] >= 0
         ]
@@ -75,7 +83,9 @@ class MjHand:
     def n_joints(self) -> int:
         return len(self.joint_ids)
 
-    def pose(self, hand_pos: Sequence[float], hand_quat: Sequence[float], joints: Sequence[float]) -> HandPose:
+    def pose(
+        self, hand_pos: Sequence[float], hand_quat: Sequence[float], joints: Sequence[float]
+    ) -> HandPose:
         """Bodies and sites of the hand with its ``hand`` site at ``(hand_pos, hand_quat)`` (world)."""
         import mujoco
 
@@ -93,9 +103,16 @@ class MjHand:
         site_pos = np.array(d.site_xpos[self.site_id])
         site_quat = mat_to_quat(d.site_xmat[self.site_id])
         rel_pos, rel_quat = relative(site_pos, site_quat, d.xpos[self.bodies], d.xquat[self.bodies])
-        target_pos, target_quat = np.asarray(hand_pos, dtype=np.float64), np.asarray(hand_quat, dtype=np.float64)
+        target_pos, target_quat = (
+            np.asarray(hand_pos, dtype=np.float64),
+            np.asarray(hand_quat, dtype=np.float64),
+        )
         body_pos, body_quat = compose(target_pos, target_quat, rel_pos, rel_quat)
-        rel_site, _ = relative(site_pos, site_quat, d.site_xpos[self.site_ids], np.tile(site_quat, (len(self.site_ids), 1)))
-        site_world, _ = compose(target_pos, target_quat, rel_site, np.tile(target_quat, (len(self.site_ids), 1)))
+        rel_site, _ = relative(
+            site_pos, site_quat, d.site_xpos[self.site_ids], np.tile(site_quat, (len(self.site_ids), 1))
+        )
+        site_world, _ = compose(
+            target_pos, target_quat, rel_site, np.tile(target_quat, (len(self.site_ids), 1))
+        )
         sites = {m.site(s).name: site_world[i] for i, s in enumerate(self.site_ids) if m.site(s).name}
         return HandPose(self.body_names, body_pos, body_quat, sites)

@@ -66,13 +66,35 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     fx.FRAME_TRANSFORMS: fx.FRAME_TRANSFORMS_SCHEMA,
     "fcg.Episode": _schema("fcg.Episode", {"episode": _INT, "info": {"type": "object"}}),
     "fcg.Vector": _schema("fcg.Vector", {**_STEP, "values": _NUM_ARRAY}),
-    "fcg.Reward": _schema("fcg.Reward", {**_STEP, "total": {"type": ["number", "null"]},
-                                         "terms": {"type": "object", "additionalProperties": {"type": ["number", "null"]}}}),
-    "fcg.Status": _schema("fcg.Status", {**_STEP, "success": {"type": "boolean"}, "terminated": {"type": "boolean"},
-                                         "truncated": {"type": "boolean"}}),
-    "fcg.TargetGrasp": _schema("fcg.TargetGrasp", {**_STEP, "kind": {"enum": ["explicit", "constraint"]},
-                                                   "hand_pos": _NUM_ARRAY, "hand_quat": _NUM_ARRAY, "joints": _NUM_ARRAY,
-                                                   "index_tip": _NUM_ARRAY, "ghost": {"type": ["object", "null"]}}),
+    "fcg.Reward": _schema(
+        "fcg.Reward",
+        {
+            **_STEP,
+            "total": {"type": ["number", "null"]},
+            "terms": {"type": "object", "additionalProperties": {"type": ["number", "null"]}},
+        },
+    ),
+    "fcg.Status": _schema(
+        "fcg.Status",
+        {
+            **_STEP,
+            "success": {"type": "boolean"},
+            "terminated": {"type": "boolean"},
+            "truncated": {"type": "boolean"},
+        },
+    ),
+    "fcg.TargetGrasp": _schema(
+        "fcg.TargetGrasp",
+        {
+            **_STEP,
+            "kind": {"enum": ["explicit", "constraint"]},
+            "hand_pos": _NUM_ARRAY,
+            "hand_quat": _NUM_ARRAY,
+            "joints": _NUM_ARRAY,
+            "index_tip": _NUM_ARRAY,
+            "ghost": {"type": ["object", "null"]},
+        },
+    ),
     "fcg.PointValues": _schema("fcg.PointValues", {**_STEP, "points": _POINTS, "values": _NUM_ARRAY}),
     "fcg.Points": _schema("fcg.Points", {**_STEP, "points": _POINTS}),
     "fcg.Stage": _schema("fcg.Stage", {**_STEP, "stage": _INT}),
@@ -109,7 +131,9 @@ def _num(v: Any) -> float:
 
 
 def _array(values: Any) -> np.ndarray:
-    return np.array([[_num(v) for v in row] if isinstance(row, list) else _num(row) for row in values], dtype=np.float64)
+    return np.array(
+        [[_num(v) for v in row] if isinstance(row, list) else _num(row) for row in values], dtype=np.float64
+    )
 
 
 class EpisodeWriter:
@@ -120,8 +144,16 @@ class EpisodeWriter:
     manager: an exception inside the block discards the file.
     """
 
-    def __init__(self, path: str | Path, model: Any, metadata: Mapping[str, Any], *, control_dt: float = 1.0 / 30.0,
-                 hand_site: str = "hand", chunk_size: int = 1 << 20):
+    def __init__(
+        self,
+        path: str | Path,
+        model: Any,
+        metadata: Mapping[str, Any],
+        *,
+        control_dt: float = 1.0 / 30.0,
+        hand_site: str = "hand",
+        chunk_size: int = 1 << 20,
+    ):
         from mcap.writer import CompressionType, Writer
 
         missing = [k for k in REQUIRED_METADATA if k not in metadata]
@@ -138,10 +170,14 @@ class EpisodeWriter:
         self._writer.start(profile="", library="fcg")
         self._channels: dict[str, int] = {}
         for topic, schema_name in TOPICS.items():
-            sid = self._writer.register_schema(schema_name, "jsonschema", json.dumps(SCHEMAS[schema_name]).encode())
+            sid = self._writer.register_schema(
+                schema_name, "jsonschema", json.dumps(SCHEMAS[schema_name]).encode()
+            )
             self._channels[topic] = self._writer.register_channel(topic, "json", sid)
         meta = {k: str(v) for k, v in metadata.items()}
-        meta.update(fcg_format=FORMAT_VERSION, control_dt=repr(float(control_dt)), frames=json.dumps(self.frames))
+        meta.update(
+            fcg_format=FORMAT_VERSION, control_dt=repr(float(control_dt)), frames=json.dumps(self.frames)
+        )
         self._writer.add_metadata(METADATA_NAME, meta)
         self._write("/scene", 0, scene_update(scene_from_model(model)))
         self._hand_site = hand_site
@@ -195,7 +231,11 @@ class EpisodeWriter:
             except RecordingError:
                 return None
         pose = self._hand.pose(target["hand_pos"], target["hand_quat"], target["joints"])
-        ghost = {"frames": pose.body_names, "positions": _points(pose.body_pos), "quats": _points(pose.body_quat)}
+        ghost = {
+            "frames": pose.body_names,
+            "positions": _points(pose.body_pos),
+            "quats": _points(pose.body_quat),
+        }
         self._ghost_cache = (key, ghost)
         return ghost
 
@@ -228,14 +268,21 @@ class EpisodeWriter:
         body_pos = np.asarray(body_pos, dtype=np.float64)
         body_quat = np.asarray(body_quat, dtype=np.float64)
         if body_pos.shape != (self.nbody, 3) or body_quat.shape != (self.nbody, 4):
-            raise ValueError(f"body_pos/body_quat must be [{self.nbody}, 3]/[{self.nbody}, 4], "
-                             f"got {body_pos.shape}/{body_quat.shape}")
+            raise ValueError(
+                f"body_pos/body_quat must be [{self.nbody}, 3]/[{self.nbody}, 4], "
+                f"got {body_pos.shape}/{body_quat.shape}"
+            )
         t = self._t0 + self._step * self._dt_ns
         ids = {"episode": self._episode, "step": self._step}
         messages: dict[str, dict[str, Any]] = {
             "/tf": fx.frame_transforms(t, self.frames[1:], body_pos[1:], body_quat[1:]),
             "/fcg/qpos": {**ids, "values": _floats(qpos)},
-            "/fcg/status": {**ids, "success": bool(success), "terminated": bool(terminated), "truncated": bool(truncated)},
+            "/fcg/status": {
+                **ids,
+                "success": bool(success),
+                "terminated": bool(terminated),
+                "truncated": bool(truncated),
+            },
         }
         if action is not None:
             messages["/fcg/action"] = {**ids, "values": _floats(action)}
@@ -243,14 +290,20 @@ class EpisodeWriter:
             messages["/fcg/observation"] = {**ids, "values": _floats(observation)}
         if rewards is not None or reward_total is not None:
             terms = {k: _floats([v])[0] for k, v in (rewards or {}).items()}
-            total = reward_total if reward_total is not None else sum(float(v) for v in (rewards or {}).values())
+            total = (
+                reward_total if reward_total is not None else sum(float(v) for v in (rewards or {}).values())
+            )
             messages["/fcg/reward"] = {**ids, "total": _floats([total])[0], "terms": terms}
         if target is not None:
             messages["/fcg/target_grasp"] = {**ids, **_target_message(target, self)}
         if sdf_points is not None:
             if sdf_distances is None:
                 raise ValueError("sdf_points need sdf_distances")
-            messages["/fcg/sdf_points"] = {**ids, "points": _points(sdf_points), "values": _floats(sdf_distances)}
+            messages["/fcg/sdf_points"] = {
+                **ids,
+                "points": _points(sdf_points),
+                "values": _floats(sdf_distances),
+            }
         if hold_points is not None:
             messages["/fcg/hold_points"] = {**ids, "points": _points(hold_points)}
         if stage is not None:
@@ -258,16 +311,22 @@ class EpisodeWriter:
         if self._step == 0:
             self._topics_in_episode = set(messages)
         elif set(messages) != self._topics_in_episode:
-            raise ValueError(f"step {self._step} of episode {self._episode} has fields {sorted(messages)}, "
-                             f"the episode's first step had {sorted(self._topics_in_episode)}")
+            raise ValueError(
+                f"step {self._step} of episode {self._episode} has fields {sorted(messages)}, "
+                f"the episode's first step had {sorted(self._topics_in_episode)}"
+            )
         for topic, message in messages.items():
             self._write(topic, t, message)
         self._step += 1
 
     def add_mj_step(self, data: Any, **fields: Any) -> None:
         """:meth:`add_step` with body poses and qpos taken from a ``MjData`` (or MJX ``Data``)."""
-        self.add_step(body_pos=np.asarray(data.xpos), body_quat=np.asarray(data.xquat), qpos=np.asarray(data.qpos),
-                      **fields)
+        self.add_step(
+            body_pos=np.asarray(data.xpos),
+            body_quat=np.asarray(data.xquat),
+            qpos=np.asarray(data.qpos),
+            **fields,
+        )
 
     def close(self) -> None:
         """Finish the file (summary, index, footer) and move it into place."""
@@ -288,13 +347,21 @@ class EpisodeWriter:
 def _target_message(target: Mapping[str, Any], writer: EpisodeWriter) -> dict[str, Any]:
     kind = target.get("kind")
     if kind == "explicit":
-        msg = {"kind": kind, "hand_pos": _floats(target["hand_pos"]), "hand_quat": _floats(target["hand_quat"]),
-               "joints": _floats(target["joints"])}
+        msg = {
+            "kind": kind,
+            "hand_pos": _floats(target["hand_pos"]),
+            "hand_quat": _floats(target["hand_quat"]),
+            "joints": _floats(target["joints"]),
+        }
         msg["ghost"] = writer._ghost(msg)
         return msg
     if kind == "constraint":
-        return {"kind": kind, "index_tip": _floats(target["index_tip"]), "hand_quat": _floats(target["hand_quat"]),
-                "ghost": None}
+        return {
+            "kind": kind,
+            "index_tip": _floats(target["index_tip"]),
+            "hand_quat": _floats(target["hand_quat"]),
+            "ghost": None,
+        }
     raise ValueError(f"target kind must be 'explicit' or 'constraint', got {kind!r}")
 
 
@@ -366,9 +433,15 @@ def read_recording(path: str | Path) -> Recording:
                 schemas[record.id] = record.name
             elif isinstance(record, Channel):
                 expected = TOPICS.get(record.topic)
-                if expected is None or schemas.get(record.schema_id) != expected or record.message_encoding != "json":
-                    raise RecordingError(f"{path}: unknown channel {record.topic!r} "
-                                         f"(schema {schemas.get(record.schema_id)!r}, {record.message_encoding})")
+                if (
+                    expected is None
+                    or schemas.get(record.schema_id) != expected
+                    or record.message_encoding != "json"
+                ):
+                    raise RecordingError(
+                        f"{path}: unknown channel {record.topic!r} "
+                        f"(schema {schemas.get(record.schema_id)!r}, {record.message_encoding})"
+                    )
                 topics[record.id] = record.topic
             elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                 metadata = dict(record.metadata)
@@ -394,8 +467,12 @@ def read_recording(path: str | Path) -> Recording:
     scene = scene_from_update(scene_msgs[0], frames)
     episodes, dropped = _assemble(messages, frames[1:], int(round(float(metadata["control_dt"]) * 1e9)))
     if not complete or dropped:
-        warnings.warn(f"{path}: file is truncated; read {len(episodes)} episode(s), "
-                      f"{sum(e.n_steps for e in episodes)} intact step(s)", RecordingTruncatedWarning, stacklevel=2)
+        warnings.warn(
+            f"{path}: file is truncated; read {len(episodes)} episode(s), "
+            f"{sum(e.n_steps for e in episodes)} intact step(s)",
+            RecordingTruncatedWarning,
+            stacklevel=2,
+        )
     return Recording(path, metadata, scene, episodes, truncated=not complete)
 
 
@@ -403,7 +480,9 @@ def read_episodes(path: str | Path) -> list[Episode]:
     return read_recording(path).episodes
 
 
-def _assemble(messages: list[tuple[str, int, dict[str, Any]]], frames: list[str], dt_ns: int) -> tuple[list[Episode], int]:
+def _assemble(
+    messages: list[tuple[str, int, dict[str, Any]]], frames: list[str], dt_ns: int
+) -> tuple[list[Episode], int]:
     """Group per-step messages into episodes; keep only the leading steps that have every field."""
     infos: dict[int, dict[str, Any]] = {}
     starts: dict[int, int] = {}
@@ -435,12 +514,15 @@ def _assemble(messages: list[tuple[str, int, dict[str, Any]]], frames: list[str]
             n += 1
         dropped += len(ep_steps) - n
         rows = [ep_steps[s] for s in range(n)]
-        episodes.append(_episode_arrays(ep, infos[ep], rows, frames, [time_of[(ep, s)] - starts[ep] for s in range(n)]))
+        episodes.append(
+            _episode_arrays(ep, infos[ep], rows, frames, [time_of[(ep, s)] - starts[ep] for s in range(n)])
+        )
     return episodes, dropped
 
 
-def _episode_arrays(index: int, info: dict[str, Any], rows: list[dict[str, Any]], frames: list[str],
-                    times_ns: Sequence[int]) -> Episode:
+def _episode_arrays(
+    index: int, info: dict[str, Any], rows: list[dict[str, Any]], frames: list[str], times_ns: Sequence[int]
+) -> Episode:
     def vec(topic: str) -> np.ndarray | None:
         return _array([r[topic]["values"] for r in rows]) if topic in rows[0] else None
 
@@ -451,18 +533,28 @@ def _episode_arrays(index: int, info: dict[str, Any], rows: list[dict[str, Any]]
         tf_quat.append([fx.quat_dict_to_wxyz(by_name[f]["rotation"]) for f in frames])
     status = [r["/fcg/status"] for r in rows]
     ep = Episode(
-        index=index, info=info, time=np.asarray(times_ns, dtype=np.float64) / 1e9, frames=frames,
+        index=index,
+        info=info,
+        time=np.asarray(times_ns, dtype=np.float64) / 1e9,
+        frames=frames,
         body_pos=np.asarray(tf_pos, dtype=np.float64).reshape(len(rows), len(frames), 3),
         body_quat=np.asarray(tf_quat, dtype=np.float64).reshape(len(rows), len(frames), 4),
-        qpos=vec("/fcg/qpos"), action=vec("/fcg/action"), observation=vec("/fcg/observation"),
-        success=np.array([s["success"] for s in status]), terminated=np.array([s["terminated"] for s in status]),
+        qpos=vec("/fcg/qpos"),
+        action=vec("/fcg/action"),
+        observation=vec("/fcg/observation"),
+        success=np.array([s["success"] for s in status]),
+        terminated=np.array([s["terminated"] for s in status]),
         truncated=np.array([s["truncated"] for s in status]),
     )
     if "/fcg/reward" in rows[0]:
         ep.reward_total = _array([r["/fcg/reward"]["total"] for r in rows])
-        ep.rewards = {k: _array([r["/fcg/reward"]["terms"][k] for r in rows]) for k in rows[0]["/fcg/reward"]["terms"]}
+        ep.rewards = {
+            k: _array([r["/fcg/reward"]["terms"][k] for r in rows]) for k in rows[0]["/fcg/reward"]["terms"]
+        }
     if "/fcg/target_grasp" in rows[0]:
-        ep.targets = [{k: v for k, v in r["/fcg/target_grasp"].items() if k not in ("episode", "step")} for r in rows]
+        ep.targets = [
+            {k: v for k, v in r["/fcg/target_grasp"].items() if k not in ("episode", "step")} for r in rows
+        ]
     if "/fcg/sdf_points" in rows[0]:
         ep.sdf_points = np.array([_array(r["/fcg/sdf_points"]["points"]) for r in rows])
         ep.sdf_distances = _array([r["/fcg/sdf_points"]["values"] for r in rows])

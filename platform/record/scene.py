@@ -90,11 +90,17 @@ def scene_from_model(model: Any, geom_groups: tuple[int, ...] = DEFAULT_GEOM_GRO
             continue
         kind_id = int(model.geom_type[g])
         size = np.array(model.geom_size[g], dtype=np.float64)
-        common = dict(body=names[model.geom_bodyid[g]], pos=np.array(model.geom_pos[g], dtype=np.float64),
-                      quat=np.array(model.geom_quat[g], dtype=np.float64), rgba=rgba)
+        common = dict(
+            body=names[model.geom_bodyid[g]],
+            pos=np.array(model.geom_pos[g], dtype=np.float64),
+            quat=np.array(model.geom_quat[g], dtype=np.float64),
+            rgba=rgba,
+        )
         if kind_id == gt.mjGEOM_PLANE:
             half = [s if s > 0 else _INFINITE_PLANE_HALF_SIZE for s in size[:2]]
-            geoms.append(Geom(kind="box", size=np.array([2 * half[0], 2 * half[1], _PLANE_THICKNESS]), **common))
+            geoms.append(
+                Geom(kind="box", size=np.array([2 * half[0], 2 * half[1], _PLANE_THICKNESS]), **common)
+            )
         elif kind_id == gt.mjGEOM_BOX:
             geoms.append(Geom(kind="box", size=2.0 * size, **common))
         elif kind_id == gt.mjGEOM_SPHERE:
@@ -102,7 +108,9 @@ def scene_from_model(model: Any, geom_groups: tuple[int, ...] = DEFAULT_GEOM_GRO
         elif kind_id == gt.mjGEOM_ELLIPSOID:
             geoms.append(Geom(kind="ellipsoid", size=2.0 * size, **common))
         elif kind_id == gt.mjGEOM_CYLINDER:
-            geoms.append(Geom(kind="cylinder", size=np.array([2 * size[0], 2 * size[0], 2 * size[1]]), **common))
+            geoms.append(
+                Geom(kind="cylinder", size=np.array([2 * size[0], 2 * size[0], 2 * size[1]]), **common)
+            )
         elif kind_id == gt.mjGEOM_CAPSULE:
             verts, faces = _capsule_mesh(size[0], size[1])
             geoms.append(Geom(kind="mesh", size=np.ones(3), vertices=verts, faces=faces, **common))
@@ -110,11 +118,19 @@ def scene_from_model(model: Any, geom_groups: tuple[int, ...] = DEFAULT_GEOM_GRO
             mesh_id = model.geom_dataid[g]
             v0, nv = model.mesh_vertadr[mesh_id], model.mesh_vertnum[mesh_id]
             f0, nf = model.mesh_faceadr[mesh_id], model.mesh_facenum[mesh_id]
-            geoms.append(Geom(kind="mesh", size=np.ones(3),
-                              vertices=np.array(model.mesh_vert[v0:v0 + nv], dtype=np.float64),
-                              faces=np.array(model.mesh_face[f0:f0 + nf], dtype=np.int64), **common))
+            geoms.append(
+                Geom(
+                    kind="mesh",
+                    size=np.ones(3),
+                    vertices=np.array(model.mesh_vert[v0 : v0 + nv], dtype=np.float64),
+                    faces=np.array(model.mesh_face[f0 : f0 + nf], dtype=np.int64),
+                    **common,
+                )
+            )
         else:
-            raise RecordingError(f"geom {g} ({model.geom(g).name or 'unnamed'}): type {kind_id} cannot be drawn")
+            raise RecordingError(
+                f"geom {g} ({model.geom(g).name or 'unnamed'}): type {kind_id} cannot be drawn"
+            )
     return SceneDescription(frames=names, geoms=geoms)
 
 
@@ -139,13 +155,19 @@ def scene_update(scene: SceneDescription, t_ns: int = 0) -> dict[str, Any]:
         elif geom.kind == "ellipsoid":
             entity["spheres"].append({"pose": pose, "size": size, "color": color})
         elif geom.kind == "cylinder":
-            entity["cylinders"].append({"pose": pose, "size": size, "bottom_scale": 1.0, "top_scale": 1.0,
-                                        "color": color})
+            entity["cylinders"].append(
+                {"pose": pose, "size": size, "bottom_scale": 1.0, "top_scale": 1.0, "color": color}
+            )
         else:
-            entity["triangles"].append({
-                "pose": pose, "points": [fx.vec3(_rv(p)) for p in geom.vertices], "color": color, "colors": [],
-                "indices": [int(i) for i in np.asarray(geom.faces).reshape(-1)],
-            })
+            entity["triangles"].append(
+                {
+                    "pose": pose,
+                    "points": [fx.vec3(_rv(p)) for p in geom.vertices],
+                    "color": color,
+                    "colors": [],
+                    "indices": [int(i) for i in np.asarray(geom.faces).reshape(-1)],
+                }
+            )
     return {"deletions": [], "entities": list(entities.values())}
 
 
@@ -154,12 +176,21 @@ def scene_from_update(message: dict[str, Any], frames: list[str]) -> SceneDescri
     geoms: list[Geom] = []
     for entity in message.get("entities", []):
         body = entity["frame_id"]
-        for kind, key in (("box", "cubes"), ("ellipsoid", "spheres"), ("cylinder", "cylinders"), ("mesh", "triangles")):
+        for kind, key in (
+            ("box", "cubes"),
+            ("ellipsoid", "spheres"),
+            ("cylinder", "cylinders"),
+            ("mesh", "triangles"),
+        ):
             for prim in entity.get(key, []):
                 c = prim["color"]
-                common = dict(body=body, kind=kind, pos=fx.vec3_from_dict(prim["pose"]["position"]),
-                              quat=fx.quat_dict_to_wxyz(prim["pose"]["orientation"]),
-                              rgba=np.array([c["r"], c["g"], c["b"], c["a"]]))
+                common = dict(
+                    body=body,
+                    kind=kind,
+                    pos=fx.vec3_from_dict(prim["pose"]["position"]),
+                    quat=fx.quat_dict_to_wxyz(prim["pose"]["orientation"]),
+                    rgba=np.array([c["r"], c["g"], c["b"], c["a"]]),
+                )
                 if kind == "mesh":
                     verts = np.array([[p["x"], p["y"], p["z"]] for p in prim["points"]], dtype=np.float64)
                     idx = np.asarray(prim["indices"], dtype=np.int64)
