@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import typer
-from fcg.config import load_config, preset_names, to_yaml
 from rich.console import Console
 from rich.syntax import Syntax
+
+from fcg.config import load_config, preset_names, to_yaml
 
 console = Console()
 
