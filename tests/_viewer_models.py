@@ -1,12 +1,9 @@
-"""Small MuJoCo models for the recorder/viewer tests: a table, a free object and the stand-in hand on a 1-DoF arm."""
+"""Small MuJoCo models for the recorder/viewer tests: a table, a free object and the SIH-like hand on a 1-DoF arm."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import mujoco
-
-HAND_XML = Path(__file__).resolve().parents[1] / "viewer" / "static" / "standin_hand.xml"
+from fcg.viewer.hand_model import hand_mjcf
 
 _SCENE_HEAD = """
   <asset>
@@ -32,7 +29,7 @@ _SCENE_HEAD = """
 
 def scene_xml() -> str:
     """The hand MJCF with a floor, table, object and a 1-DoF arm carrying the palm."""
-    text = HAND_XML.read_text()
+    text = hand_mjcf()
     text = text.replace("<worldbody>", _SCENE_HEAD, 1)
     return text.replace("</worldbody>", "</body>\n  </worldbody>", 1)
 
@@ -42,4 +39,4 @@ def scene_model() -> mujoco.MjModel:
 
 
 def hand_model() -> mujoco.MjModel:
-    return mujoco.MjModel.from_xml_path(str(HAND_XML))
+    return mujoco.MjModel.from_xml_string(hand_mjcf())

@@ -248,20 +248,29 @@ def test_ghost_hand_at_explicit_target(tmp_path):
     np.testing.assert_allclose(ghost["positions"], pose.body_pos, atol=1e-12)
 
 
-def test_hand_fk_applies_couplings_and_places_by_site():
+def test_hand_fk_matches_robot_kinematics_and_places_by_site():
+    """MjHand on the hand MJCF (MuJoCo FK + equality couplings) against fcg.robot.hand's numpy kinematics."""
+    from fcg.robot import hand as robot_hand
+
     hand = MjHand(hand_model())
-    assert hand.joint_names == ["thumb_opp", "thumb_flex", "index_prox", "middle_prox", "ring_prox"]
-    flexed = hand.pose([0, 0, 0], [1, 0, 0, 0], [0, 0, np.pi / 2, 0, 0])
-    # proximal 45 mm up (+z, the palm normal), distal coupled 90 deg more, tip site 39 mm back along -x
-    np.testing.assert_allclose(flexed.sites["tip_index"], [0.045 + 0.0 - 0.039, -0.027, 0.045], atol=1e-9)
-    ring = hand.pose([0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0, np.pi / 2])
-    assert ring.sites["tip_little"][2] > 0.03  # little follows ring through its coupling
+    assert hand.joint_names == list(robot_hand.ACTUATED_LEADER_JOINT)
+    np.testing.assert_allclose(hand.joint_range, robot_hand.ACTUATED_RANGE)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = rng.uniform(robot_hand.ACTUATED_RANGE[:, 0], robot_hand.ACTUATED_RANGE[:, 1])
+        pose = hand.pose([0, 0, 0], [1, 0, 0, 0], q)
+        reference = robot_hand.finger_points(q)
+        for i, name in enumerate(robot_hand.DIGIT_NAMES):
+            np.testing.assert_allclose(pose.sites[f"tip_{name}"], reference["tip"][i], atol=1e-6)
+            np.testing.assert_allclose(pose.sites[f"mid_{name}"], reference["mid"][i], atol=1e-6)
     q = Rotation.from_euler("zyx", [0.3, -0.2, 0.5]).as_quat(scalar_first=True)
-    moved = hand.pose([0.1, 0.2, 0.3], q, [0, 0, np.pi / 2, 0, 0])
+    joints = [0.2, 0.4, 1.0, 0.3, 0.8]
+    local = hand.pose([0, 0, 0], [1, 0, 0, 0], joints)
+    moved = hand.pose([0.1, 0.2, 0.3], q, joints)
     expected = np.array([0.1, 0.2, 0.3]) + Rotation.from_quat(q, scalar_first=True).apply(
-        flexed.sites["tip_index"]
+        local.sites["tip_ring"]
     )
-    np.testing.assert_allclose(moved.sites["tip_index"], expected, atol=1e-9)
+    np.testing.assert_allclose(moved.sites["tip_ring"], expected, atol=1e-9)
     with pytest.raises(RecordingError, match="expected 5"):
         hand.pose([0, 0, 0], [1, 0, 0, 0], [0, 0])
 

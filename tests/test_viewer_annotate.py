@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 from fcg.errors import DatasetError
+from fcg.robot import hand as robot_hand
 from fcg.viewer.annotate import AnnotateApp, list_instances, resolve_instance
-from fcg.viewer.grasps_io import load_grasps, save_grasps, validate_grasps
 from fcg.viewer.sdf import SdfGrid
 
 HALF = np.array([0.04, 0.04, 0.05])  # the test object: a 8 x 8 x 10 cm box centred at the origin
@@ -63,8 +63,9 @@ def test_default_pose_feedback_matches_geometry(app):
     assert app.instance_key == "mug/mug_000" and not app.grasps_path.exists()
     assert app.state().hand_quat == (0.0, 1.0, 0.0, 0.0)  # palm down above the object
     tip = app.feedback["tips"]["tip_index"]
-    # stand-in hand: index tip at (0.129, -0.027, 0) in the hand frame; palm-down flips y and z
-    np.testing.assert_allclose(tip, [0.129, 0.027, HALF[2] + 0.08], atol=1e-9)
+    # palm down (180 deg about x) flips the hand frame's y and z; the hand sits 8 cm above the top
+    local = robot_hand.finger_points(np.zeros(5))["tip"][robot_hand.DIGIT_NAMES.index("index")]
+    np.testing.assert_allclose(tip, local * [1, -1, -1] + [0, 0, HALF[2] + 0.08], atol=1e-6)
     assert app.feedback["distances"]["tip_index"] == pytest.approx(box_sdf(np.asarray(tip)), abs=0.002)
     assert app.feedback["penetrating_points"] == 0 and "No penetration" in app.warning_md.content
     assert "tip_index" in app.feedback_md.content and "mm" in app.feedback_md.content
@@ -122,39 +123,6 @@ def test_save_writes_validated_grasps_and_reload_restores(app, tmp_path):
     assert app.instance_key == "drill/drill_000" and app.state().hand_pos[:2] == (0.0, 0.0)
     app.instance_picker.value = "mug/mug_000"
     assert app.state().hand_pos == (0.01, -0.02, 0.15) and app.state().index_tip == (0.03, 0.0, 0.05)
-
-
-def test_validate_grasps_rejects_bad_input(tmp_path):
-    ok = {"explicit": {"hand_pos": [0, 0, 0.1], "hand_quat": [1.02, 0, 0, 0], "joints": [0, 0, 0, 0, 0]}}
-    assert validate_grasps(ok, "g.json")["explicit"]["hand_quat"] == [1.0, 0.0, 0.0, 0.0]
-    bad_cases = [
-        ({}, "expected an object"),
-        (
-            {"explicit": {"hand_pos": [0, 0], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}},
-            "hand_pos must be 3",
-        ),
-        (
-            {"explicit": {"hand_pos": [0, 0, float("nan")], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}},
-            "finite",
-        ),
-        ({"constraint": {"index_tip": [0, 0, 0], "hand_quat": [0, 0, 0, 0]}}, "not a unit quaternion"),
-        ({"constraint": {"index_tip": [5, 0, 0], "hand_quat": [1, 0, 0, 0]}}, "from the object"),
-        ({"constraint": {"index_tip": [0, 0, 0]}}, "exactly the keys"),
-        ({"grasp": {}}, "expected an object"),
-    ]
-    for grasps, message in bad_cases:
-        with pytest.raises(DatasetError, match=f"g.json.*{message}"):
-            validate_grasps(grasps, "g.json")
-    with pytest.raises(DatasetError, match=r"joints\[1\]"):
-        validate_grasps(
-            {"explicit": {**ok["explicit"], "joints": [0, 2.0, 0, 0, 0]}}, "g.json", np.array([[0, 1.6]] * 5)
-        )
-    path = tmp_path / "grasps.json"
-    save_grasps(path, ok)
-    assert load_grasps(path) == validate_grasps(ok, "x")
-    path.write_text("{broken")
-    with pytest.raises(DatasetError, match="grasps.json"):
-        load_grasps(path)
 
 
 def test_sdf_grid_trilinear_and_outside(tmp_path):

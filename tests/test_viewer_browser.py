@@ -32,7 +32,8 @@ CHROMIUM_FLAGS = [
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
 ]
-VIEWPORT = {"width": 1100, "height": 720}
+# Taller for the docs' screenshots (plots visible); smaller by default, software rendering is slow.
+VIEWPORT = {"width": 1100, "height": 1050 if os.environ.get("FCG_SCREENSHOTS_DIR") else 720}
 
 
 @pytest.fixture(scope="module")
@@ -149,8 +150,8 @@ def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
 
 
 def test_annotation_page_saves_a_grasp(browser, tmp_path):
+    from fcg.dataset_tools.grasps import load_grasps
     from fcg.viewer.annotate import AnnotateApp
-    from fcg.viewer.grasps_io import load_grasps
     from test_viewer_annotate import make_dataset
 
     app = AnnotateApp(make_dataset(tmp_path / "ds"), instance="mug_000", port=0)
@@ -168,9 +169,9 @@ def test_annotation_page_saves_a_grasp(browser, tmp_path):
         deadline = time.monotonic() + 10
         while not app.grasps_path.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert app.grasps_path.exists(), "clicking Save grasp wrote nothing"
+        assert app.grasps_path.exists(), f"clicking Save grasp wrote nothing: {app.status_md.content}"
         saved = load_grasps(app.grasps_path)
-        assert saved["explicit"]["joints"][0] == pytest.approx(app.hand.joint_range[0, 1])
+        assert saved.explicit.joints[0] == pytest.approx(app.hand.joint_range[0, 1])
         assert json.loads(app.grasps_path.read_text())["constraint"]["hand_quat"] == [0.0, 1.0, 0.0, 0.0]
         page.wait_for_function("() => document.body.innerText.includes('Saved')", timeout=10_000)
         _settled_canvas(page)

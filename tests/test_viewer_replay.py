@@ -11,7 +11,7 @@ from fcg.errors import RecordingError, RunError
 from fcg.record import EpisodeWriter
 from fcg.record.poses import compose
 from fcg.viewer.render import signed_distance_colors
-from fcg.viewer.replay import ReplayApp, cursor_plot_data, resolve_sources
+from fcg.viewer.replay import ReplayApp, cursor_plot_data, plot_range, resolve_sources
 from test_record import META, _simulate
 
 
@@ -48,19 +48,21 @@ def test_timeline_moves_bodies_and_points(app):
     assert app.frame == 0 and app.frame_slider.max == ep.n_steps - 1
     app.frame_slider.value = 5
     assert app.frame == 5
-    b = ep.frames.index("index_dist")
-    geom_pos = [g.pos for g in app._recording.scene.geoms if g.body == "index_dist"][0]
+    b = ep.frames.index("index_distal")
+    geom_pos = [g.pos for g in app._recording.scene.geoms if g.body == "index_distal"][0]
     expected, _ = compose(ep.body_pos[5, b], ep.body_quat[5, b], geom_pos, np.array([1.0, 0, 0, 0]))
-    np.testing.assert_allclose(_instances(app, "index_dist")[0], expected, atol=1e-5)
+    np.testing.assert_allclose(_instances(app, "index_distal")[0], expected, atol=1e-5)
     np.testing.assert_allclose(app.sdf_points.batched_positions, ep.sdf_points[5], atol=1e-5)
     np.testing.assert_array_equal(app.sdf_points.batched_colors, signed_distance_colors(ep.sdf_distances[5]))
     np.testing.assert_allclose(app.hold_points.batched_positions, ep.hold_points[5], atol=1e-5)
     assert "step 5 / 7" in app.status.content
-    # the plot cursor sits at frame 5: the extra sample right after x = 5
+    # the plot cursor sits at frame 5: it peaks at the first of two samples inserted right after x = 5
     x = np.asarray(app.reward_plot.data[0])
     cursor = np.asarray(app.reward_plot.data[-1])
-    assert np.flatnonzero(np.isfinite(cursor)).tolist() == [5, 6] and x[5] == 5 and 5 < x[6] < 5.01
+    assert int(np.argmax(cursor)) == 6 and x[5] == 5 and 5 < x[6] < x[7] < 5.1 < x[8] == 6
     assert len(app.reward_plot.data) == 1 + 11 + 1  # x, total + 10 terms, cursor
+    assert all(np.isfinite(np.asarray(d)).all() for d in app.reward_plot.data)
+    assert app.reward_plot.scales["x"]["time"] is False
 
 
 def test_explicit_target_shows_ghost_and_success_label(app):
@@ -116,13 +118,16 @@ def test_playback_loops_and_stops(app):
     assert app.frame >= 3  # the player thread advanced the timeline
 
 
-def test_cursor_plot_data_inserts_one_sample():
+def test_cursor_plot_data_inserts_two_samples():
     x = np.arange(4.0)
-    data = cursor_plot_data(x, [np.array([0.0, 1.0, -2.0, 3.0])], 2)
-    assert [len(d) for d in data] == [5, 5, 5]
-    np.testing.assert_allclose(data[0][:3], [0, 1, 2])
-    assert np.isnan(data[1][3]) and data[1][4] == 3.0
-    np.testing.assert_allclose(data[2][[2, 3]], [-2.0, 3.0])
+    values = np.array([0.0, 1.0, -2.0, np.nan])
+    y_range = plot_range([values])
+    assert y_range == pytest.approx((-2.15, 1.15))
+    data = cursor_plot_data(x, [values], 2, y_range)
+    assert [len(d) for d in data] == [6, 6, 6]
+    np.testing.assert_allclose(data[0][[0, 1, 2, 5]], [0, 1, 2, 3])
+    np.testing.assert_allclose(data[1], [0, 1, -2, -2, -2, 0])  # NaN plots as 0
+    np.testing.assert_allclose(data[2], [-5.45, -5.45, -5.45, 4.45, -5.45, -5.45])
 
 
 def test_signed_distance_colors():

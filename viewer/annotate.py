@@ -10,6 +10,7 @@ Save writes ``<instance>/grasps.json`` atomically after validation; Undo steps b
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -17,15 +18,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fcg.dataset_tools.grasps import ConstraintGrasp, ExplicitGrasp, Grasps, load_grasps, save_grasps
 from fcg.errors import DatasetError, FcgError
 from fcg.record.hand import MjHand
 from fcg.record.poses import compose, quat_normalize
 from fcg.record.scene import geom_mesh, scene_from_model
-from fcg.viewer.grasps_io import load_grasps, save_grasps
 from fcg.viewer.render import SceneRenderer
 from fcg.viewer.sdf import SdfGrid
 
-STANDIN_HAND_XML = Path(__file__).resolve().parent / "static" / "standin_hand.xml"
 PENETRATION_TOLERANCE = 0.001  # metres: deeper than this counts as penetration
 MAX_SURFACE_POINTS = 3000
 UNDO_MERGE_S = 1.0  # edits of one control within this many seconds are one undo step
@@ -62,13 +62,16 @@ def resolve_instance(instances: dict[str, Path], wanted: str) -> str:
 
 
 def load_hand_model(xml: str | Path | None = None) -> Any:
+    """The hand to annotate with: an MJCF file with a ``hand`` site, or the SIH-like hand of ``fcg.robot.hand``."""
     import mujoco
+    from fcg.viewer.hand_model import hand_model
 
-    path = Path(xml) if xml else STANDIN_HAND_XML
+    if xml is None:
+        return hand_model()
     try:
-        return mujoco.MjModel.from_xml_path(str(path))
+        return mujoco.MjModel.from_xml_path(str(xml))
     except ValueError as exc:
-        raise DatasetError(f"{path}: cannot load hand model ({exc})") from exc
+        raise DatasetError(f"{xml}: cannot load hand model ({exc})") from exc
 
 
 @dataclass(frozen=True)
@@ -228,38 +231,33 @@ class AnnotateApp:
                 self._loading = False
             self.undo_stack.clear()
             self._shown = None
-            grasps = load_grasps(folder / "grasps.json") or {}
+            path = folder / "grasps.json"
+            grasps = load_grasps(path, self._bounds()) if path.exists() else Grasps()
             state = self._default_state()
-            if "explicit" in grasps:
-                e = grasps["explicit"]
+            if grasps.explicit is not None:
+                e = grasps.explicit
+                joints = np.clip(e.joints, self.hand.joint_range[:, 0], self.hand.joint_range[:, 1])
                 state = replace(
-                    state,
-                    hand_pos=tuple(e["hand_pos"]),
-                    hand_quat=tuple(e["hand_quat"]),
-                    joints=tuple(
-                        np.clip(e["joints"], self.hand.joint_range[:, 0], self.hand.joint_range[:, 1])
-                    ),
+                    state, hand_pos=e.hand_pos, hand_quat=e.hand_quat, joints=tuple(map(float, joints))
                 )
-            if "constraint" in grasps:
-                state = replace(state, index_tip=tuple(grasps["constraint"]["index_tip"]))
-                if "explicit" not in grasps:
-                    state = replace(state, hand_quat=tuple(grasps["constraint"]["hand_quat"]))
-            else:  # no target yet: start it at the index fingertip
-                tip = self.hand.pose(state.hand_pos, state.hand_quat, state.joints).sites.get("tip_index")
-                state = replace(state, index_tip=tuple(tip)) if tip is not None else state
+            if grasps.constraint is not None:
+                state = replace(state, index_tip=grasps.constraint.index_tip)
+                if grasps.explicit is None:
+                    state = replace(state, hand_quat=grasps.constraint.hand_quat)
             self.set_state(state)
-            self.status_md.content = (
-                f"`{key}`: {'loaded ' + self.grasps_path.name if grasps else 'no annotation yet'}"
-            )
+            loaded = grasps.explicit is not None or grasps.constraint is not None
+            self.status_md.content = f"`{key}`: {'loaded ' + path.name if loaded else 'no annotation yet'}"
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object's bounding box (object frame): saved targets must lie near it."""
+        return self._object_bounds[0], self._object_bounds[1]
 
     def _default_state(self) -> GraspState:
+        """Palm down 8 cm above the object's top centre, hand open, the index target on the top."""
+        cx, cy = (float(v) for v in self._object_bounds.mean(axis=0)[:2])
         top = float(self._object_bounds[1][2])
-        return GraspState(
-            (0.0, 0.0, top + 0.08),
-            PALM_DOWN,
-            tuple(float(lo) for lo in self.hand.joint_range[:, 0]),
-            (0.0, 0.0, top),
-        )
+        open_hand = tuple(float(lo) for lo in self.hand.joint_range[:, 0])
+        return GraspState((cx, cy, top + 0.08), PALM_DOWN, open_hand, (cx, cy, top))
 
     def _show_object(self, visual: Path) -> None:
         import trimesh
@@ -358,19 +356,16 @@ class AnnotateApp:
         """Validate and write both representations to the instance's ``grasps.json``; None on error."""
         with self._lock:
             state = self.state()
-            grasps = {
-                "explicit": {
-                    "hand_pos": list(state.hand_pos),
-                    "hand_quat": list(state.hand_quat),
-                    "joints": list(state.joints),
-                },
-                "constraint": {"index_tip": list(state.index_tip), "hand_quat": list(state.hand_quat)},
-            }
+            grasps = Grasps(
+                explicit=ExplicitGrasp(state.hand_pos, state.hand_quat, state.joints),
+                constraint=ConstraintGrasp(state.index_tip, state.hand_quat),
+            )
             try:
-                saved = save_grasps(self.grasps_path, grasps, self.hand.joint_range)
+                save_grasps(self.grasps_path, grasps, self._bounds())
             except FcgError as exc:
                 self.status_md.content = f"**Not saved:** {exc}"
                 return None
+            saved = json.loads(self.grasps_path.read_text())
             note = " (with penetration!)" if self.feedback.get("penetrating_points") else ""
             self.status_md.content = (
                 f"Saved `{self.instance_key}/grasps.json`{note} at {time.strftime('%H:%M:%S')}"

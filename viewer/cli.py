@@ -35,7 +35,9 @@ def annotate(
     dataset: Path = typer.Argument(..., help="dataset folder (<category>/<instance>/visual.obj, sdf.npz)"),
     instance: str = typer.Option(None, "--instance", help="category/instance or a unique instance name"),
     hand_xml: Path = typer.Option(
-        None, "--hand-xml", help="MJCF of the hand (needs a `hand` site); default: stand-in"
+        None,
+        "--hand-xml",
+        help="MJCF of the hand (needs a `hand` site); default: the SIH-like hand of fcg.robot.hand",
     ),
     host: str = HostOption,
     port: int = PortOption,

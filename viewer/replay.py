@@ -38,7 +38,7 @@ _PALETTE = (
     "#000000",
     "#aa3377",
 )
-_CURSOR = "#ff0000"
+_CURSOR = "#e600e6"
 
 
 def resolve_sources(target: str | Path, runs_root: str | Path = "runs") -> list[Path]:
@@ -60,21 +60,37 @@ def resolve_sources(target: str | Path, runs_root: str | Path = "runs") -> list[
     return files
 
 
-def cursor_plot_data(x: np.ndarray, series: Sequence[np.ndarray], frame: int) -> tuple[np.ndarray, ...]:
-    """uPlot data for ``series`` over ``x`` plus a near-vertical cursor line at ``x[frame]``.
-
-    uPlot's aligned data shares one x array, so the cursor is drawn between ``x[frame]`` and one
-    extra sample just after it, spanning the finite y range of all series.
-    """
+def plot_range(series: Sequence[np.ndarray]) -> tuple[float, float]:
+    """A fixed y range over the whole episode (5 % margin), so the cursor spans the plot."""
     finite = np.concatenate([s[np.isfinite(s)] for s in series] + [np.zeros(1)])
     lo, hi = float(finite.min()), float(finite.max())
     if hi - lo < 1e-9:
         hi = lo + 1.0
+    pad = 0.05 * (hi - lo)
+    return lo - pad, hi + pad
+
+
+def cursor_plot_data(
+    x: np.ndarray, series: Sequence[np.ndarray], frame: int, y_range: tuple[float, float]
+) -> tuple[np.ndarray, ...]:
+    """uPlot data for ``series`` over ``x`` plus a cursor line at ``x[frame]``.
+
+    uPlot's aligned data shares one x array and viser sends no gaps (NaN blanks a whole chart),
+    so two samples are inserted just after ``x[frame]``: the series repeat their value there and
+    the cursor series rises from below ``y_range`` to above it and back (clipped, so its base
+    stays hidden). Non-finite values
+    plot as 0.
+    """
+    lo, hi = y_range
     eps = 1e-3 * (float(x[-1] - x[0]) if len(x) > 1 else 1.0)
-    x_out = np.insert(x.astype(np.float64), frame + 1, x[frame] + eps)
-    ys = [np.insert(s.astype(np.float64), frame + 1, np.nan) for s in series]
-    cursor = np.full(len(x_out), np.nan)
-    cursor[frame], cursor[frame + 1] = lo, hi
+    x_out = np.insert(x.astype(np.float64), frame + 1, [x[frame] + eps, x[frame] + 2 * eps])
+    ys = []
+    for s in series:
+        clean = np.nan_to_num(s.astype(np.float64), nan=0.0, posinf=hi, neginf=lo)
+        ys.append(np.insert(clean, frame + 1, [clean[frame], clean[frame]]))
+    span = hi - lo  # the cursor runs past both ends of the fixed range: uPlot clips it to the plot area
+    cursor = np.full(len(x_out), lo - span)
+    cursor[frame + 1] = hi + span
     return (x_out, *ys, cursor)
 
 
@@ -134,7 +150,7 @@ class ReplayApp:
             self.jump_end = gui.add_button("Jump to end")
             self.jump_end.on_click(lambda _: self._jump(self.episode.n_steps - 1))
         self.status = gui.add_markdown("")
-        with gui.add_folder("Layers"):
+        with gui.add_folder("Layers", order=1e6):  # below the plots, which are rebuilt per episode
             self.show_ghost = gui.add_checkbox("Target grasp", initial_value=True)
             self.show_sdf = gui.add_checkbox("SDF points", initial_value=True)
             self.show_hold = gui.add_checkbox("Hold points", initial_value=True)
@@ -243,18 +259,31 @@ class ReplayApp:
         def series(names: list[str]) -> tuple[dict, ...]:
             out = [{"label": "step"}]
             out += [
-                {"label": n, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5, "spanGaps": True}
-                for i, n in enumerate(names)
+                {"label": n, "stroke": _PALETTE[i % len(_PALETTE)], "width": 1.5} for i, n in enumerate(names)
             ]
             return (*out, {"label": "now", "stroke": _CURSOR, "width": 2, "points": {"show": False}})
 
         if reward_names:
+            self._reward_range = plot_range(reward_values)
             self.reward_plot = self.server.gui.add_uplot(
-                cursor_plot_data(x, reward_values, 0), series(reward_names), title="Reward terms", aspect=1.4
+                cursor_plot_data(x, reward_values, 0, self._reward_range),
+                series(reward_names),
+                title="Reward terms",
+                scales=self._scales(self._reward_range),
+                aspect=1.4,
             )
+        self._flag_range = plot_range(flag_values)
         self.flag_plot = self.server.gui.add_uplot(
-            cursor_plot_data(x, flag_values, 0), series(flag_names), title="Flags and stage", aspect=2.5
+            cursor_plot_data(x, flag_values, 0, self._flag_range),
+            series(flag_names),
+            title="Flags and stage",
+            scales=self._scales(self._flag_range),
+            aspect=2.5,
         )
+
+    @staticmethod
+    def _scales(y_range: tuple[float, float]) -> dict:
+        return {"x": {"time": False}, "y": {"auto": False, "range": [y_range[0], y_range[1]]}}
 
     # ---- frames -------------------------------------------------------------------------------
     def show_frame(self, k: int) -> None:
@@ -324,8 +353,8 @@ class ReplayApp:
         reward_names, reward_values, _, flag_values = self._series(ep)
         x = np.arange(ep.n_steps, dtype=np.float64)
         if self.reward_plot is not None:
-            self.reward_plot.data = cursor_plot_data(x, reward_values, k)
-        self.flag_plot.data = cursor_plot_data(x, flag_values, k)
+            self.reward_plot.data = cursor_plot_data(x, reward_values, k, self._reward_range)
+        self.flag_plot.data = cursor_plot_data(x, flag_values, k, self._flag_range)
 
     def _jump(self, k: int | None) -> None:
         if k is not None:
