@@ -8,11 +8,11 @@ import warnings
 import mujoco
 import numpy as np
 import pytest
-from _viewer_models import hand_model, scene_model
+from _viewer_models import ARM_JOINT, hand_model, scene_model
 from fcg.errors import RecordingError
 from fcg.record import EpisodeWriter, RecordingTruncatedWarning, read_episodes, read_recording
 from fcg.record.hand import MjHand
-from fcg.record.poses import compose, mat_to_quat, quat_mul, quat_rotate, relative
+from fcg.record.poses import compose, mat_to_quat, quat_conj, quat_mul, quat_rotate, relative
 from fcg.record.scene import scene_from_model
 from scipy.spatial.transform import Rotation
 
@@ -33,7 +33,7 @@ def _simulate(model, steps: int, seed: int):
     out = []
     for k in range(steps):
         data.ctrl[:] = rng.uniform(0, 1.5, model.nu)
-        data.qpos[model.joint("arm_yaw").qposadr[0]] = 0.02 * k
+        data.qpos[model.joint(ARM_JOINT).qposadr[0]] = 0.02 * k
         mujoco.mj_step(model, data, nstep=4)
         out.append(
             dict(
@@ -104,24 +104,32 @@ def test_round_trip_two_episodes(tmp_path):
     assert [e.info["seed"] for e in rec.episodes] == [0, 1]
     for ep, steps in zip(rec.episodes, episodes, strict=True):
         _assert_episode_equal(ep, steps)
-    assert rec.episodes[0].frames[0] == "table"
+    assert rec.episodes[0].frames[:2] == ["base", "shoulder_link"] and "table" in rec.episodes[0].frames
 
 
 def test_scene_description_matches_model(tmp_path):
     model = scene_model()
     path = _write(tmp_path / "ep.mcap", model, [_simulate(model, 2, seed=0)])
-    decoded = {(g.body, g.kind, round(float(g.size.sum()), 5)): g for g in read_recording(path).scene.geoms}
+
+    def key(g):
+        nv = 0 if g.vertices is None else len(g.vertices)
+        return g.body, g.kind, tuple(np.round(g.pos, 5)), round(float(g.size.sum()), 5), nv
+
+    decoded = {key(g): g for g in read_recording(path).scene.geoms}
     original = scene_from_model(model)
-    assert len(decoded) == len(original.geoms)  # the group-3 collision sphere is not drawn
+    assert len(decoded) == len(original.geoms)  # every drawn geom, each once
+    assert not any(g.body == "object" and g.kind == "ellipsoid" and g.size[0] == 0.1 for g in original.geoms)
+    assert sum(g.body == "object" for g in original.geoms) == 2  # the group-3 collision sphere is not drawn
     for g in original.geoms:
-        d = decoded[(g.body, g.kind, round(float(g.size.sum()), 5))]
-        np.testing.assert_allclose(d.pos, g.pos, atol=1e-6)
+        d = decoded[key(g)]
+        np.testing.assert_allclose(d.quat, g.quat, atol=1e-6)
         np.testing.assert_allclose(d.rgba, g.rgba, atol=1e-4)
         if g.kind == "mesh":
             np.testing.assert_allclose(d.vertices, g.vertices, atol=1e-6)
             np.testing.assert_array_equal(d.faces, g.faces)
-    table_top = decoded[("table", "box", round(0.8 + 1.0 + 0.04, 5))]
+    table_top = [g for g in decoded.values() if g.body == "table" and g.kind == "box"][0]
     np.testing.assert_allclose(table_top.size, [0.8, 1.0, 0.04])  # MuJoCo half-sizes become full extents
+    assert {g.kind for g in decoded.values()} == {"box", "cylinder", "ellipsoid", "mesh"}
 
 
 # Required fields per Foxglove's published JSON schemas (foxglove-sdk schemas/jsonschema).
@@ -240,16 +248,19 @@ def test_ghost_hand_at_explicit_target(tmp_path):
     target = steps[0]["target"]
     ep = read_episodes(_write(tmp_path / "ep.mcap", model, [steps]))[0]
     ghost = ep.targets[0]["ghost"]
-    assert ghost["frames"][0] == "palm" and len(ghost["frames"]) == 12
-    # The palm carries the `hand` site at its origin with identity orientation: it lands on the target.
-    np.testing.assert_allclose(ghost["positions"][0], target["hand_pos"], atol=1e-9)
-    np.testing.assert_allclose(np.abs(ghost["quats"][0]), np.abs(target["hand_quat"]), atol=1e-9)
+    assert ghost["frames"][0] == "palm" and len(ghost["frames"]) == 11  # palm + 10 phalanges
+    # the `hand` site, carried by the ghost palm, lands on the target pose
+    site = model.site("hand")
+    site_pos, site_quat = compose(np.asarray(ghost["positions"][0]), np.asarray(ghost["quats"][0]),
+                                  model.site_pos[site.id], model.site_quat[site.id])  # fmt: skip
+    np.testing.assert_allclose(site_pos, target["hand_pos"], atol=1e-9)
+    np.testing.assert_allclose(np.abs(quat_mul(quat_conj(site_quat), target["hand_quat"])[0]), 1.0, atol=1e-9)
     pose = MjHand(model).pose(target["hand_pos"], target["hand_quat"], target["joints"])
     np.testing.assert_allclose(ghost["positions"], pose.body_pos, atol=1e-12)
 
 
 def test_hand_fk_matches_robot_kinematics_and_places_by_site():
-    """MjHand on the hand MJCF (MuJoCo FK + equality couplings) against fcg.robot.hand's numpy kinematics."""
+    """MjHand on the robot's MjModel (MuJoCo FK + equality couplings) against fcg.robot.hand's numpy kinematics."""
     from fcg.robot import hand as robot_hand
 
     hand = MjHand(hand_model())

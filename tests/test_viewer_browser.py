@@ -93,7 +93,7 @@ def _dismiss_notifications(page) -> None:
 
 def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
     import mujoco
-    from _viewer_models import scene_model
+    from _viewer_models import ARM_JOINT, scene_model
     from fcg.record import EpisodeWriter
     from fcg.viewer.replay import ReplayApp
     from test_record import META
@@ -103,7 +103,7 @@ def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
     path = tmp_path / "rollout.mcap"
     with EpisodeWriter(path, model, META) as writer:
         for k in range(20):  # the arm swings 1.9 rad and the fingers close: frames differ visibly
-            data.qpos[model.joint("arm_yaw").qposadr[0]] = 0.1 * k
+            data.qpos[model.joint(ARM_JOINT).qposadr[0]] = 0.1 * k
             data.ctrl[:] = 0.08 * k
             mujoco.mj_step(model, data, nstep=5)
             writer.add_mj_step(

@@ -71,18 +71,17 @@ def test_explicit_target_shows_ghost_and_success_label(app):
     app.frame_slider.value = 2
     ghost = ep.targets[2]["ghost"]
     palm = app.ghost.frames.index("palm")
-    palm_geom = [g for g in app._recording.scene.geoms if g.body == "palm"][0]
+    palm_pos = np.asarray(ghost["positions"][ghost["frames"].index("palm")])
+    palm_quat = np.asarray(ghost["quats"][ghost["frames"].index("palm")])
+    palm_geoms = {tuple(np.round(g.pos, 6)) for g in app._recording.scene.geoms if g.body == "palm"}
+    drawn = set()
     for group in app.ghost.groups:
-        hits = np.flatnonzero(group.frame_index == palm)
-        if hits.size:
-            expected, _ = compose(
-                np.asarray(ghost["positions"][ghost["frames"].index("palm")]),
-                np.asarray(ghost["quats"][ghost["frames"].index("palm")]),
-                palm_geom.pos,
-                palm_geom.quat,
-            )
-            np.testing.assert_allclose(group.handle.batched_positions[hits[0]], expected, atol=1e-5)
-            assert group.handle.opacity == pytest.approx(0.35)
+        assert group.handle.opacity == pytest.approx(0.35)
+        for i in np.flatnonzero(group.frame_index == palm):
+            drawn.add(tuple(np.round(group.local_pos[i], 6)))
+            expected, _ = compose(palm_pos, palm_quat, group.local_pos[i], group.local_quat[i])
+            np.testing.assert_allclose(group.handle.batched_positions[i], expected, atol=1e-5)
+    assert drawn == palm_geoms  # every palm geom drawn once, at the ghost palm's pose
     assert app.target_frame.visible and not app.target_tip.visible
     assert not app.event_label.visible
     app._jump(int(np.flatnonzero(ep.success)[0]))

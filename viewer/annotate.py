@@ -62,12 +62,15 @@ def resolve_instance(instances: dict[str, Path], wanted: str) -> str:
 
 
 def load_hand_model(xml: str | Path | None = None) -> Any:
-    """The hand to annotate with: an MJCF file with a ``hand`` site, or the SIH-like hand of ``fcg.robot.hand``."""
+    """The hand to annotate with: an MJCF file with a ``hand`` site, or the project's robot
+    (``fcg.robot.model``; only its hand subtree is drawn and posed)."""
     import mujoco
-    from fcg.viewer.hand_model import hand_model
 
     if xml is None:
-        return hand_model()
+        from fcg.config import RobotConfig
+        from fcg.robot.model import robot_spec
+
+        return robot_spec(RobotConfig()).compile()
     try:
         return mujoco.MjModel.from_xml_path(str(xml))
     except ValueError as exc:

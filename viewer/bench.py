@@ -3,7 +3,7 @@
 Steps the model with random controls (real MuJoCo poses), records every step with the full
 per-step payload an eval writes (11 actions, an observation, 10 reward terms, target grasp, 10 SDF
 points, 6 hold points, stage), reads the file back and times the replay server's frame update.
-Default model: the annotation hand of ``fcg.viewer.hand_model``.
+Default model: the project's robot (``fcg.robot.model``, UR5e + hand).
 """
 
 from __future__ import annotations
@@ -20,16 +20,16 @@ TERMS = ("r_hp", "r_hr", "r_hj", "r_ip", "r_reach", "r_hold", "r_orient", "r_MP"
 
 def main(argv: list[str] | None = None) -> None:
     import mujoco
-
+    from fcg.config import RobotConfig
     from fcg.record import EpisodeWriter, read_recording
-    from fcg.viewer.hand_model import hand_mjcf
+    from fcg.robot.model import robot_spec
     from fcg.viewer.replay import ReplayApp
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mjcf", nargs="?", help="MJCF file (default: the annotation hand)")
+    parser.add_argument("mjcf", nargs="?", help="MJCF file (default: the UR5e + hand robot)")
     parser.add_argument("--steps", type=int, default=300)
     args = parser.parse_args(argv)
-    model = mujoco.MjModel.from_xml_path(args.mjcf) if args.mjcf else mujoco.MjModel.from_xml_string(hand_mjcf())
+    model = mujoco.MjModel.from_xml_path(args.mjcf) if args.mjcf else robot_spec(RobotConfig()).compile()
     data = mujoco.MjData(model)
     rng = np.random.default_rng(0)
     meta = {"run_id": "bench", "checkpoint": "-", "dataset_hash": "-", "object_instance": "-", "seed": 0}
@@ -62,7 +62,9 @@ def main(argv: list[str] | None = None) -> None:
             app.stop()
     n = recording.episodes[0].n_steps
     print(f"model: {model.nbody} bodies, {model.ngeom} geoms; {n} steps")
-    print(f"write: {1e3 * write_s / n:.2f} ms/step; file {size / 1024:.0f} KiB ({size / n / 1024:.2f} KiB/step)")
+    print(
+        f"write: {1e3 * write_s / n:.2f} ms/step; file {size / 1024:.0f} KiB ({size / n / 1024:.2f} KiB/step)"
+    )
     print(f"read:  {1e3 * read_s:.0f} ms for the file ({1e3 * read_s / n:.2f} ms/step)")
     print(f"replay frame update (server side): {1e3 * frame_s:.2f} ms")
 

@@ -37,7 +37,7 @@ def annotate(
     hand_xml: Path = typer.Option(
         None,
         "--hand-xml",
-        help="MJCF of the hand (needs a `hand` site); default: the SIH-like hand of fcg.robot.hand",
+        help="MJCF of the hand (needs a `hand` site); default: the robot of fcg.robot.model",
     ),
     host: str = HostOption,
     port: int = PortOption,
