@@ -16,13 +16,15 @@ def scene_model() -> mujoco.MjModel:
     g = mujoco.mjtGeom
     spec = robot_spec(RobotConfig())
     world = spec.worldbody
-    world.add_geom(name="floor", type=g.mjGEOM_PLANE, size=[0, 0, 0.1], rgba=[0.8, 0.8, 0.8, 1])
-    table = world.add_body(name="table", pos=[0.6, 0, 0.35])
+    world.add_geom(
+        name="floor", type=g.mjGEOM_PLANE, size=[0, 0, 0.1], pos=[0, 0, -0.38], rgba=[0.8, 0.8, 0.8, 1]
+    )
+    table = world.add_body(name="table", pos=[0.6, 0, -0.02])  # top at z = 0, the robot base height
     table.add_geom(name="table_top", type=g.mjGEOM_BOX, size=[0.4, 0.5, 0.02], rgba=[0.6, 0.45, 0.3, 1])
     table.add_geom(name="table_leg", type=g.mjGEOM_CYLINDER, size=[0.03, 0.17, 0], pos=[0, 0, -0.19],
                    rgba=[0.5, 0.4, 0.3, 1])  # fmt: skip
     spec.add_mesh(name="wedge", uservert=_WEDGE)
-    obj = world.add_body(name="object", pos=[0.6, 0, 0.45])
+    obj = world.add_body(name="object", pos=[0.6, 0, 0.01])
     obj.add_freejoint(name="object")
     obj.add_geom(name="object_hull", type=g.mjGEOM_MESH, meshname="wedge", rgba=[0.1, 0.5, 0.9, 1])
     obj.add_geom(name="object_knob", type=g.mjGEOM_ELLIPSOID, size=[0.02, 0.01, 0.015], pos=[0, 0, 0.06],

@@ -48,12 +48,12 @@ def _simulate(model, steps: int, seed: int):
                 truncated=k == steps - 1,
                 target={
                     "kind": "explicit",
-                    "hand_pos": [0.6, 0.0, 0.55],
+                    "hand_pos": [0.6, 0.0, 0.2],
                     "hand_quat": [0, 1, 0, 0],
                     "joints": [0.2, 0.3, 0.4, 0.5, 0.6],
                 }
                 if seed % 2 == 0
-                else {"kind": "constraint", "index_tip": [0.62, 0.01, 0.5], "hand_quat": [1, 0, 0, 0]},
+                else {"kind": "constraint", "index_tip": [0.62, 0.01, 0.06], "hand_quat": [1, 0, 0, 0]},
                 sdf_points=rng.normal(size=(10, 3)),
                 sdf_distances=rng.normal(size=10) * 0.01,
                 hold_points=rng.normal(size=(6, 3)),

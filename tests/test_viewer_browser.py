@@ -64,8 +64,9 @@ def _colours(px: np.ndarray) -> int:
     return len(np.unique(packed))
 
 
-def _settled_canvas(page, timeout: float = 30.0) -> np.ndarray:
-    """Canvas pixels once two screenshots 0.5 s apart agree (the scene has arrived and rendered)."""
+def _settled_canvas(page, timeout: float = 90.0) -> np.ndarray:
+    """Canvas pixels once two screenshots 0.5 s apart agree (the scene has arrived and rendered).
+    Software WebGL on a loaded 2-core machine can take half a minute for the first frame."""
     canvas = page.locator("canvas").first
     deadline = time.monotonic() + timeout
     last = _pixels(canvas.screenshot())
@@ -76,6 +77,20 @@ def _settled_canvas(page, timeout: float = 30.0) -> np.ndarray:
             return now
         last = now
     return last
+
+
+def _changed_fraction(a: np.ndarray, b: np.ndarray) -> float:
+    return float((np.abs(a - b).max(axis=-1) > 30).mean())
+
+
+def _wait_for_change(page, reference: np.ndarray, fraction: float, timeout: float = 90.0) -> np.ndarray:
+    """Settled canvas pixels once more than ``fraction`` of them differ from ``reference``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        now = _settled_canvas(page)
+        if _changed_fraction(now, reference) > fraction or time.monotonic() > deadline:
+            return now
+        time.sleep(0.5)
 
 
 def _open(browser, port: int):
@@ -115,7 +130,7 @@ def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
                 hold_points=data.xpos[-6:],
                 target={
                     "kind": "explicit",
-                    "hand_pos": [0.6, 0.0, 0.6],
+                    "hand_pos": [0.6, 0.0, 0.2],
                     "hand_quat": [0, 1, 0, 0],
                     "joints": [0.3, 0.3, 0.8, 0.8, 0.8],
                 },
@@ -138,8 +153,8 @@ def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
         while app.frame != 19 and time.monotonic() < deadline:
             time.sleep(0.1)
         assert app.frame == 19, "the browser's slider did not reach the server"
-        last = _settled_canvas(page)
-        changed = (np.abs(last - first).max(axis=-1) > 30).mean()
+        last = _wait_for_change(page, first, 0.005)
+        changed = _changed_fraction(last, first)
         assert changed > 0.005, f"only {changed:.4%} of the canvas changed between frame 0 and 19"
         page.screenshot(path=str(tmp_path / "viewer_replay_end.png"))
         page.close()
