@@ -299,3 +299,14 @@ def test_pose_helpers_match_scipy():
     np.testing.assert_allclose(back_p, pb)
     np.testing.assert_allclose(np.abs(back_q), np.abs(qb))
     np.testing.assert_allclose(np.abs(mat_to_quat(ra.as_matrix().reshape(9))), np.abs(qa))
+
+
+def test_cut_in_the_trailing_magic_is_a_truncation(tmp_path):
+    model = scene_model()
+    steps = _simulate(model, 3, seed=0)
+    path = _write(tmp_path / "ep.mcap", model, [steps])
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:-4])
+    with pytest.warns(RecordingTruncatedWarning):
+        rec = read_recording(cut)
+    _assert_episode_equal(rec.episodes[0], steps)

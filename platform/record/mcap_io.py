@@ -239,6 +239,26 @@ class EpisodeWriter:
         self._ghost_cache = (key, ghost)
         return ghost
 
+    def _target_message(self, target: Mapping[str, Any]) -> dict[str, Any]:
+        kind = target.get("kind")
+        if kind == "explicit":
+            msg = {
+                "kind": kind,
+                "hand_pos": _floats(target["hand_pos"]),
+                "hand_quat": _floats(target["hand_quat"]),
+                "joints": _floats(target["joints"]),
+            }
+            msg["ghost"] = self._ghost(msg)
+            return msg
+        if kind == "constraint":
+            return {
+                "kind": kind,
+                "index_tip": _floats(target["index_tip"]),
+                "hand_quat": _floats(target["hand_quat"]),
+                "ghost": None,
+            }
+        raise ValueError(f"target kind must be 'explicit' or 'constraint', got {kind!r}")
+
     def add_step(
         self,
         *,
@@ -295,7 +315,7 @@ class EpisodeWriter:
             )
             messages["/fcg/reward"] = {**ids, "total": _floats([total])[0], "terms": terms}
         if target is not None:
-            messages["/fcg/target_grasp"] = {**ids, **_target_message(target, self)}
+            messages["/fcg/target_grasp"] = {**ids, **self._target_message(target)}
         if sdf_points is not None:
             if sdf_distances is None:
                 raise ValueError("sdf_points need sdf_distances")
@@ -344,27 +364,6 @@ class EpisodeWriter:
         self._stack.__exit__(RecordingError, RecordingError("aborted"), None)
 
 
-def _target_message(target: Mapping[str, Any], writer: EpisodeWriter) -> dict[str, Any]:
-    kind = target.get("kind")
-    if kind == "explicit":
-        msg = {
-            "kind": kind,
-            "hand_pos": _floats(target["hand_pos"]),
-            "hand_quat": _floats(target["hand_quat"]),
-            "joints": _floats(target["joints"]),
-        }
-        msg["ghost"] = writer._ghost(msg)
-        return msg
-    if kind == "constraint":
-        return {
-            "kind": kind,
-            "index_tip": _floats(target["index_tip"]),
-            "hand_quat": _floats(target["hand_quat"]),
-            "ghost": None,
-        }
-    raise ValueError(f"target kind must be 'explicit' or 'constraint', got {kind!r}")
-
-
 @dataclass
 class Episode:
     """One episode as arrays over its T steps; optional fields are None when the episode did not record them."""
@@ -403,18 +402,13 @@ class Recording:
     truncated: bool
 
 
-def _open_records(path: Path):
-    from mcap.stream_reader import StreamReader
-
-    return StreamReader(open(path, "rb"), record_size_limit=1 << 30)  # noqa: SIM115 (closed by the caller)
-
-
 def read_recording(path: str | Path) -> Recording:
     """Read every episode of ``path``. A truncated file yields its intact steps and a
     :class:`RecordingTruncatedWarning`; a file that is not an fcg MCAP raises :class:`RecordingError`."""
     import zstandard
     from mcap.exceptions import EndOfFile, InvalidMagic, McapError
     from mcap.records import Channel, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
 
     path = Path(path)
     if not path.is_file():
@@ -424,40 +418,40 @@ def read_recording(path: str | Path) -> Recording:
     metadata: dict[str, str] | None = None
     messages: list[tuple[str, int, dict[str, Any]]] = []
     complete = False
-    reader = _open_records(path)
     try:
-        for record in reader.records:
-            if isinstance(record, Schema):
-                if record.name not in SCHEMAS:
-                    raise RecordingError(f"{path}: unknown schema {record.name!r}")
-                schemas[record.id] = record.name
-            elif isinstance(record, Channel):
-                expected = TOPICS.get(record.topic)
-                if (
-                    expected is None
-                    or schemas.get(record.schema_id) != expected
-                    or record.message_encoding != "json"
-                ):
-                    raise RecordingError(
-                        f"{path}: unknown channel {record.topic!r} "
-                        f"(schema {schemas.get(record.schema_id)!r}, {record.message_encoding})"
-                    )
-                topics[record.id] = record.topic
-            elif isinstance(record, Metadata) and record.name == METADATA_NAME:
-                metadata = dict(record.metadata)
-            elif isinstance(record, Message):
-                messages.append((topics[record.channel_id], record.log_time, json.loads(record.data)))
-            elif isinstance(record, Footer):
-                complete = True
+        with open(path, "rb") as stream:
+            for record in StreamReader(stream, record_size_limit=1 << 30).records:
+                if isinstance(record, Schema):
+                    if record.name not in SCHEMAS:
+                        raise RecordingError(f"{path}: unknown schema {record.name!r}")
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    expected = TOPICS.get(record.topic)
+                    if (
+                        expected is None
+                        or schemas.get(record.schema_id) != expected
+                        or record.message_encoding != "json"
+                    ):
+                        raise RecordingError(
+                            f"{path}: unknown channel {record.topic!r} "
+                            f"(schema {schemas.get(record.schema_id)!r}, {record.message_encoding})"
+                        )
+                    topics[record.id] = record.topic
+                elif isinstance(record, Metadata) and record.name == METADATA_NAME:
+                    metadata = dict(record.metadata)
+                elif isinstance(record, Message):
+                    messages.append((topics[record.channel_id], record.log_time, json.loads(record.data)))
+                elif isinstance(record, Footer):
+                    complete = True
     except InvalidMagic as exc:
-        raise RecordingError(f"{path}: not an MCAP file (bad magic)") from exc
+        if metadata is None:  # at the start: not an MCAP file; at the end: a cut-off trailing magic
+            raise RecordingError(f"{path}: not an MCAP file (bad magic)") from exc
+        complete = False
     except (EndOfFile, McapError, struct.error, zstandard.ZstdError, ValueError, KeyError) as exc:
-        if isinstance(exc, RecordingError):
-            raise
+        # the file ends mid-record or mid-chunk: keep what was read before (a crash while writing)
         if metadata is None:
             raise RecordingError(f"{path}: unreadable before its metadata ({exc})") from exc
-    finally:
-        reader._stream._stream.close()
+        complete = False
     if metadata is None:
         raise RecordingError(f"{path}: not an fcg recording (no {METADATA_NAME!r} metadata)")
     frames = json.loads(metadata["frames"])
@@ -465,7 +459,7 @@ def read_recording(path: str | Path) -> Recording:
     if not scene_msgs:
         raise RecordingError(f"{path}: no scene description")
     scene = scene_from_update(scene_msgs[0], frames)
-    episodes, dropped = _assemble(messages, frames[1:], int(round(float(metadata["control_dt"]) * 1e9)))
+    episodes, dropped = _assemble(messages, frames[1:])
     if not complete or dropped:
         warnings.warn(
             f"{path}: file is truncated; read {len(episodes)} episode(s), "
@@ -481,7 +475,7 @@ def read_episodes(path: str | Path) -> list[Episode]:
 
 
 def _assemble(
-    messages: list[tuple[str, int, dict[str, Any]]], frames: list[str], dt_ns: int
+    messages: list[tuple[str, int, dict[str, Any]]], frames: list[str]
 ) -> tuple[list[Episode], int]:
     """Group per-step messages into episodes; keep only the leading steps that have every field."""
     infos: dict[int, dict[str, Any]] = {}
