@@ -165,11 +165,16 @@ def test_foxglove_schema_names_and_fields(tmp_path):
         messages = {}
         for _, channel, message in reader.iter_messages():
             messages.setdefault(channel.topic, json.loads(message.data))
-    for topic, name in (("/scene", "foxglove.SceneUpdate"), ("/tf", "foxglove.FrameTransforms")):
+    topics = (
+        ("/scene", "foxglove.SceneUpdate"),
+        ("/tf", "foxglove.FrameTransforms"),
+        ("/markers", "foxglove.SceneUpdate"),
+    )
+    for topic, name in topics:
         schema, channel = by_topic[topic]
         assert schema.name == name and schema.encoding == "jsonschema" and channel.message_encoding == "json"
         assert json.loads(schema.data)["title"] == name
-    for entity in messages["/scene"]["entities"]:
+    for entity in messages["/scene"]["entities"] + messages["/markers"]["entities"]:
         assert sorted(entity) == sorted(_ENTITY_REQUIRED)
         for cube in entity["cubes"]:
             assert sorted(cube) == ["color", "pose", "size"] and sorted(cube["pose"]["orientation"]) == list(
@@ -177,6 +182,10 @@ def test_foxglove_schema_names_and_fields(tmp_path):
             )
         for tri in entity["triangles"]:
             assert sorted(tri) == ["color", "colors", "indices", "points", "pose"]
+    markers = {e["id"]: e for e in messages["/markers"]["entities"]}
+    assert sorted(markers) == ["hold_points", "sdf_points", "target"]
+    assert len(markers["sdf_points"]["spheres"]) == 10 and len(markers["hold_points"]["spheres"]) == 6
+    assert all(e["frame_id"] == "world" for e in markers.values())
     transforms = messages["/tf"]["transforms"]
     assert all(
         sorted(t) == sorted(_TRANSFORM_REQUIRED) and t["parent_frame_id"] == "world" for t in transforms
@@ -310,3 +319,17 @@ def test_cut_in_the_trailing_magic_is_a_truncation(tmp_path):
     with pytest.warns(RecordingTruncatedWarning):
         rec = read_recording(cut)
     _assert_episode_equal(rec.episodes[0], steps)
+
+
+def test_capsule_mesh_is_a_closed_capsule():
+    import trimesh
+    from fcg.record.scene import capsule_mesh
+
+    verts, faces = capsule_mesh(0.01, 0.03)
+    mesh = trimesh.Trimesh(verts, faces, process=False)
+    assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0  # outward normals
+    axis_point = np.clip(verts[:, 2], -0.03, 0.03)
+    dist = np.linalg.norm(verts - np.c_[np.zeros((len(verts), 2)), axis_point], axis=1)
+    np.testing.assert_allclose(dist, 0.01, atol=1e-12)  # every vertex on the capsule surface
+    exact = np.pi * 0.01**2 * 0.06 + 4 / 3 * np.pi * 0.01**3
+    assert 0.9 * exact < mesh.volume < exact

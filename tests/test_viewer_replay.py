@@ -9,8 +9,8 @@ import pytest
 from _viewer_models import scene_model
 from fcg.errors import RecordingError, RunError
 from fcg.record import EpisodeWriter
+from fcg.record.foxglove import signed_distance_colors
 from fcg.record.poses import compose
-from fcg.viewer.render import signed_distance_colors
 from fcg.viewer.replay import ReplayApp, cursor_plot_data, plot_range, resolve_sources
 from test_record import META, _simulate
 

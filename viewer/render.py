@@ -14,8 +14,6 @@ import numpy as np
 from fcg.record.poses import compose
 from fcg.record.scene import Geom, SceneDescription, geom_mesh
 
-SDF_COLOR_RANGE = 0.02  # metres: signed distances beyond +-2 cm get the end colours
-
 
 @dataclass
 class _Group:
@@ -94,17 +92,6 @@ class SceneRenderer:
         for group in self.groups:
             group.handle.remove()
         self.groups = []
-
-
-def signed_distance_colors(distances: np.ndarray, scale: float = SDF_COLOR_RANGE) -> np.ndarray:
-    """RGB uint8 per distance: red inside (< 0), white on the surface, blue outside; NaN grey."""
-    d = np.clip(np.asarray(distances, dtype=np.float64) / scale, -1.0, 1.0)
-    white = np.array([255.0, 255.0, 255.0])
-    red, blue = np.array([220.0, 30.0, 30.0]), np.array([30.0, 80.0, 220.0])
-    t = np.abs(np.nan_to_num(d))[:, None]
-    colors = np.where((d < 0)[:, None], white + t * (red - white), white + t * (blue - white))
-    colors[np.isnan(d)] = 128.0
-    return np.round(colors).astype(np.uint8)
 
 
 def add_sphere_batch(server, name: str, n: int, radius: float, color: tuple[int, int, int]):

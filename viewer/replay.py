@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 from fcg.errors import RecordingError
 from fcg.record import Episode, Recording, read_recording
-from fcg.viewer.render import SceneRenderer, add_sphere_batch, signed_distance_colors
+from fcg.record.foxglove import signed_distance_colors
+from fcg.viewer.render import SceneRenderer, add_sphere_batch
 
 GHOST_COLOR = (60, 200, 110)
 HOLD_COLOR = (250, 200, 40)

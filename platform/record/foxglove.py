@@ -199,3 +199,33 @@ def empty_entity(t_ns: int, frame_id: str, entity_id: str) -> dict[str, Any]:
         "texts": [],
         "models": [],
     }
+
+
+SDF_COLOR_RANGE = 0.02  # metres: signed distances beyond +-2 cm get the end colours
+HOLD_RGBA = (0.98, 0.78, 0.16, 1.0)
+TARGET_RGBA = (1.0, 0.47, 0.0, 1.0)
+MARKER_SIZE = 0.012  # metres: sphere diameter of the point markers
+
+
+def signed_distance_colors(distances: np.ndarray, scale: float = SDF_COLOR_RANGE) -> np.ndarray:
+    """RGB uint8 per distance: red inside (< 0), white on the surface, blue outside; NaN grey."""
+    d = np.clip(np.asarray(distances, dtype=np.float64) / scale, -1.0, 1.0)
+    white = np.array([255.0, 255.0, 255.0])
+    red, blue = np.array([220.0, 30.0, 30.0]), np.array([30.0, 80.0, 220.0])
+    t = np.abs(np.nan_to_num(d))[:, None]
+    colors = np.where((d < 0)[:, None], white + t * (red - white), white + t * (blue - white))
+    colors[np.isnan(d)] = 128.0
+    return np.round(colors).astype(np.uint8)
+
+
+def point_markers(t_ns: int, entity_id: str, points: np.ndarray, rgba: np.ndarray) -> dict[str, Any]:
+    """A world-frame entity of small spheres, one per point, ``rgba`` [N, 4] in 0..1."""
+    entity = empty_entity(t_ns, WORLD_FRAME, entity_id)
+    entity["frame_locked"] = False
+    identity = quat_wxyz_to_dict((1.0, 0.0, 0.0, 0.0))
+    size = vec3((MARKER_SIZE, MARKER_SIZE, MARKER_SIZE))
+    entity["spheres"] = [
+        {"pose": {"position": vec3(p), "orientation": identity}, "size": size, "color": color_dict(c)}
+        for p, c in zip(np.nan_to_num(points), rgba, strict=True)
+    ]
+    return entity

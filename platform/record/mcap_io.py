@@ -12,6 +12,7 @@ Layout of one file (topics, schema names; every message JSON):
   hand pose + joints + the ghost hand's body poses; constraint: index-tip point + hand orientation).
 - ``/fcg/sdf_points`` ``fcg.PointValues``: per step, the SDF query points and their signed distances.
 - ``/fcg/hold_points`` ``fcg.Points``; ``/fcg/curriculum`` ``fcg.Stage``.
+- ``/markers`` ``foxglove.SceneUpdate``: per step, those points as spheres for Foxglove's 3D panel.
 - metadata record ``fcg.recording``: run id, checkpoint, dataset hash, object instance, seed,
   format version, control dt.
 
@@ -113,6 +114,7 @@ TOPICS: dict[str, str] = {
     "/fcg/sdf_points": "fcg.PointValues",
     "/fcg/hold_points": "fcg.Points",
     "/fcg/curriculum": "fcg.Stage",
+    "/markers": fx.SCENE_UPDATE,
 }
 
 
@@ -337,6 +339,12 @@ class EpisodeWriter:
             )
         for topic, message in messages.items():
             self._write(topic, t, message)
+        target_point = None
+        if target is not None:
+            target_point = target["index_tip"] if target["kind"] == "constraint" else target["hand_pos"]
+        markers = _markers(t, sdf_points, sdf_distances, hold_points, target_point)
+        if markers["entities"]:
+            self._write("/markers", t, markers)
         self._step += 1
 
     def add_mj_step(self, data: Any, **fields: Any) -> None:
@@ -362,6 +370,27 @@ class EpisodeWriter:
             return
         self._closed = True
         self._stack.__exit__(RecordingError, RecordingError("aborted"), None)
+
+
+def _markers(
+    t_ns: int, sdf_points: Any, sdf_distances: Any, hold_points: Any, target_point: Any
+) -> dict[str, Any]:
+    """The step's points as a ``foxglove.SceneUpdate``, so Foxglove's 3D panel shows them too
+    (SDF points coloured by signed distance, hold points, the target point)."""
+    entities = []
+    if sdf_points is not None:
+        rgb = fx.signed_distance_colors(np.asarray(sdf_distances, dtype=np.float64).reshape(-1)) / 255.0
+        points = np.asarray(sdf_points, dtype=np.float64).reshape(-1, 3)
+        entities.append(fx.point_markers(t_ns, "sdf_points", points, np.c_[rgb, np.ones(len(rgb))]))
+    if hold_points is not None:
+        points = np.asarray(hold_points, dtype=np.float64).reshape(-1, 3)
+        entities.append(
+            fx.point_markers(t_ns, "hold_points", points, np.tile(fx.HOLD_RGBA, (len(points), 1)))
+        )
+    if target_point is not None:
+        points = np.asarray(target_point, dtype=np.float64).reshape(1, 3)
+        entities.append(fx.point_markers(t_ns, "target", points, np.array([fx.TARGET_RGBA])))
+    return {"deletions": [], "entities": entities}
 
 
 @dataclass
@@ -440,7 +469,9 @@ def read_recording(path: str | Path) -> Recording:
                 elif isinstance(record, Metadata) and record.name == METADATA_NAME:
                     metadata = dict(record.metadata)
                 elif isinstance(record, Message):
-                    messages.append((topics[record.channel_id], record.log_time, json.loads(record.data)))
+                    topic = topics[record.channel_id]
+                    if topic != "/markers":  # derived from the /fcg topics, for Foxglove only
+                        messages.append((topic, record.log_time, json.loads(record.data)))
                 elif isinstance(record, Footer):
                     complete = True
     except InvalidMagic as exc:
@@ -489,7 +520,7 @@ def _assemble(
             starts[msg["episode"]] = t
         elif topic == "/tf":
             tf_by_time[t] = msg
-        elif topic != "/scene":
+        elif topic not in ("/scene", "/markers"):
             steps.setdefault(msg["episode"], {}).setdefault(msg["step"], {})[topic] = msg
             time_of[(msg["episode"], msg["step"])] = t
     episodes: list[Episode] = []

@@ -64,11 +64,31 @@ def body_frame_names(model: Any) -> list[str]:
     return names
 
 
-def _capsule_mesh(radius: float, half_length: float) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
-
-    mesh = trimesh.creation.capsule(height=2.0 * half_length, radius=radius, count=[12, 12])
-    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+def capsule_mesh(
+    radius: float, half_length: float, segments: int = 16, rings: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """A closed capsule along z (MuJoCo's capsule frame): two hemispheres of ``rings`` latitude
+    bands each, joined by the cylinder. (trimesh's capsule takes ~0.1 s each: too slow for a robot.)"""
+    # latitude angles from the top pole to the equator, then from the equator to the bottom pole
+    top = np.linspace(0.0, np.pi / 2, rings + 1)[1:]
+    lats = [(a, half_length) for a in top] + [(a, -half_length) for a in np.pi - top[::-1]]
+    azimuth = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    verts = [[0.0, 0.0, half_length + radius]]
+    for lat, dz in lats:
+        r, z = radius * np.sin(lat), radius * np.cos(lat) + dz
+        verts += [[r * np.cos(a), r * np.sin(a), z] for a in azimuth]
+    verts.append([0.0, 0.0, -half_length - radius])
+    faces = []
+    n_rings, last = len(lats), len(verts) - 1
+    for j in range(segments):
+        k = (j + 1) % segments
+        faces.append([0, 1 + j, 1 + k])
+        bottom = 1 + (n_rings - 1) * segments
+        faces.append([last, bottom + k, bottom + j])
+        for i in range(n_rings - 1):
+            a0, a1 = 1 + i * segments, 1 + (i + 1) * segments
+            faces += [[a0 + j, a1 + j, a1 + k], [a0 + j, a1 + k, a0 + k]]
+    return np.asarray(verts, dtype=np.float64), np.asarray(faces, dtype=np.int64)
 
 
 def scene_from_model(model: Any, geom_groups: tuple[int, ...] = DEFAULT_GEOM_GROUPS) -> SceneDescription:
@@ -112,7 +132,7 @@ def scene_from_model(model: Any, geom_groups: tuple[int, ...] = DEFAULT_GEOM_GRO
                 Geom(kind="cylinder", size=np.array([2 * size[0], 2 * size[0], 2 * size[1]]), **common)
             )
         elif kind_id == gt.mjGEOM_CAPSULE:
-            verts, faces = _capsule_mesh(size[0], size[1])
+            verts, faces = capsule_mesh(size[0], size[1])
             geoms.append(Geom(kind="mesh", size=np.ones(3), vertices=verts, faces=faces, **common))
         elif kind_id == gt.mjGEOM_MESH:
             mesh_id = model.geom_dataid[g]
