@@ -186,10 +186,6 @@ def show(
 
 
 def _root_of(name: str) -> Path:
-    """A dataset name (under $FCG_HOME/datasets) or a path to a dataset folder."""
-    from fcg.dataset_tools.paths import dataset_root
+    from fcg.dataset_tools.paths import resolve_dataset
 
-    candidate = Path(name).expanduser()
-    if (candidate / "manifest.json").exists():
-        return candidate
-    return dataset_root(DatasetConfig(name=name))
+    return resolve_dataset(name)

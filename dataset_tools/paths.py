@@ -23,3 +23,11 @@ def dataset_root(config: DatasetConfig) -> Path:
 def cache_dir() -> Path:
     """Content-addressed cache shared by all datasets (CoACD results): ``$FCG_HOME/cache``."""
     return fcg_home() / "cache"
+
+
+def resolve_dataset(name_or_path: str) -> Path:
+    """A dataset given by folder (one with a manifest.json) or by name (under $FCG_HOME/datasets)."""
+    candidate = Path(name_or_path).expanduser()
+    if (candidate / "manifest.json").exists():
+        return candidate
+    return dataset_root(DatasetConfig(name=name_or_path))

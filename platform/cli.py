@@ -41,10 +41,14 @@ def _mount() -> None:
     from fcg.dataset_tools.cli import app as dataset_app
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
+    from fcg.viewer.cli import annotate
+    from fcg.viewer.cli import register as register_viewer
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
     app.add_typer(dataset_app, name="dataset", help="Build, import, validate and inspect object datasets.")
     register_train(app)
+    dataset_app.command("annotate")(annotate)  # the viewer owns the app; users find it with the datasets
+    register_viewer(app)
 
 
 _mount()
