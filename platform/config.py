@@ -151,6 +151,9 @@ class InitConfig(Section):
 
 
 class EnvConfig(Section):
+    kind: Literal["mjx", "toy"] = Field(
+        "mjx", description="mjx: the robot env (fcg.env.make_env); toy: the trainer's point-mass test task"
+    )
     representation: Literal["explicit", "constraint"] = "explicit"
     split: Literal["train", "test", "all"] = "train"
     control_dt: float = Field(1 / 30, gt=0, description="policy period, s (paper: 30 Hz)")
@@ -242,29 +245,37 @@ class CurriculumConfig(Section):
 
 
 class PPOConfig(Section):
-    """Defaults follow rl_games' settings used by Mosbach et al. 2022 (the paper's base), where the
-    paper is silent; network and gamma are the paper's."""
+    """PPO hyperparameters. Network and gamma are the paper's; where the paper is silent the
+    defaults are rl_games' settings in Mosbach et al. 2022's UR5e + SIH config (the paper's base:
+    github.com/maltemosbach/isaacgym-hand-arm, isaacgymenvs/cfg/train/Ur5SihMultiObjectManipulationPPO.yaml):
+    lr 3e-4 adaptive on KL 0.016, tau 0.95, e_clip 0.15, horizon 16, minibatch 32768 (= 16384 envs
+    x 16 / 8), 4 mini-epochs, critic_coef 4, clipped value loss, grad norm 1, entropy 0,
+    bounds_loss_coef 1e-4, reward scale 0.01, input normalisation, initial log-std 0
+    (docs/training.md lists each with its source)."""
 
     num_envs: int = Field(16384, ge=1, le=1 << 20)
     rollout_steps: int = Field(16, ge=1, le=4096, description="steps per env per update (horizon)")
     total_env_steps: int = Field(2_000_000_000, ge=1)
     num_minibatches: int = Field(8, ge=1)
-    update_epochs: int = Field(5, ge=1, le=100)
+    update_epochs: int = Field(4, ge=1, le=100)
     learning_rate: float = Field(3e-4, gt=0, le=1)
     lr_schedule: Literal["constant", "linear", "adaptive"] = "adaptive"
     kl_target: float = Field(0.016, gt=0, description="adaptive schedule target KL")
     gamma: float = Field(0.95, gt=0, le=1)
     gae_lambda: float = Field(0.95, ge=0, le=1)
-    clip_eps: float = Field(0.2, gt=0, le=1)
-    value_coef: float = Field(1.0, ge=0)
+    clip_eps: float = Field(0.15, gt=0, le=1, description="policy ratio clip; also the value clip range")
+    value_coef: float = Field(4.0, ge=0, description="loss = pg + value_coef * 0.5 * value MSE (rl_games)")
     value_clip: bool = True
     entropy_coef: float = Field(0.0, ge=0)
+    bounds_loss_coef: float = Field(1e-4, ge=0, description="penalty on action means beyond +-1.1")
     max_grad_norm: float = Field(1.0, gt=0)
     reward_scale: float = Field(0.01, gt=0, description="rewards are multiplied by this for learning")
     hidden_sizes: list[int] = Field(default_factory=lambda: [512, 256, 128])
+    critic_hidden_sizes: list[int] | None = Field(None, description="None: same as hidden_sizes")
     activation: Literal["elu", "relu", "tanh"] = "elu"
     init_log_std: float = Field(0.0, le=2)
     normalize_observations: bool = True
+    clip_observations: float = Field(5.0, gt=0, description="normalised observations are clipped to +-this")
 
     @model_validator(mode="after")
     def _batch_divides(self) -> PPOConfig:

@@ -1,14 +1,52 @@
-"""``fcg train``: resolve the configuration, create a run, train (PPO lands with issue 6)."""
+"""``fcg train`` and ``fcg sweep``: resolve the configuration, create (or resume) runs, train."""
 
 from __future__ import annotations
+
+import shlex
 
 import typer
 from rich.console import Console
 from rich.syntax import Syntax
 
-from fcg.config import load_config, preset_names, to_yaml
+from fcg.config import Config, load_config, preset_names, to_yaml
+from fcg.errors import ConfigError
+from fcg.runs.registry import Registry, Run
 
 console = Console()
+
+RootOption = typer.Option(None, "--root", envvar="FCG_RUNS", help="runs folder (default: logging.runs_root)")
+
+
+def _tags(text: str | None) -> list[str]:
+    return [t.strip() for t in (text or "").split(",") if t.strip()]
+
+
+def run_training(run: Run, config: Config, resume: bool, time_limit_min: float | None) -> bool:
+    """Train inside the run's lifecycle; True when the run reached its step budget."""
+    from fcg.train.trainer import train
+
+    with run.activate():
+        result = train(
+            run, config, resume=resume, console=console,
+            time_limit_s=None if time_limit_min is None else 60 * time_limit_min,
+        )  # fmt: skip
+        run.update_meta(
+            env_steps=result.env_steps, updates=result.updates, curriculum_stage=result.stage,
+            train_wall_time=round(result.wall_time, 1),
+        )  # fmt: skip
+    success = result.last_metrics.get("train/success")
+    summary = f"{result.env_steps:,} env steps, stage {result.stage}" + (
+        f", success {100 * success:.1f} %" if success is not None else ""
+    )
+    if not result.complete:
+        run.update_meta(status="interrupted", stop_reason="time limit")
+        console.print(
+            f"stopped at the time limit after {summary}; continue with: "
+            f"fcg train --resume {shlex.quote(str(run.path))}"
+        )
+        return False
+    console.print(f"finished {run.id}: {summary}; checkpoint {result.checkpoint}")
+    return True
 
 
 def register(app: typer.Typer) -> None:
@@ -19,13 +57,87 @@ def register(app: typer.Typer) -> None:
         config_file: str = typer.Option(None, "--config", help="YAML file layered over the preset"),
         dry_run: bool = typer.Option(False, "--dry-run", help="print the resolved config and exit"),
         seed: int = typer.Option(None, "--seed", help="shorthand for --set seed=N"),
+        name: str = typer.Option(None, "--name", help="run name (default: the preset)"),
+        tags: str = typer.Option(None, "--tags", help="comma-separated tags"),
+        group: str = typer.Option(None, "--group", help="group of runs (seeds of one variant)"),
+        resume: str = typer.Option(None, "--resume", help="continue this run (id, prefix, name or folder)"),
+        time_limit: float = typer.Option(None, "--time-limit", help="minutes; checkpoint and stop (resumable)"),
+        root: str = RootOption,
     ) -> None:
-        """Train a policy with PPO."""
+        """Train a policy with PPO (or continue one with --resume)."""
+        if resume is not None:
+            if overrides or config_file or seed is not None or name or tags or group:
+                raise ConfigError("--resume continues a run with its own config: drop --set/--config/--seed/--name/--tags/--group")
+            run = Registry(root or "runs").get(resume)
+            config = run.config()
+            if dry_run:
+                console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
+                return
+            run.update_meta(resumes=[*run.meta().get("resumes", []), shlex.join(["fcg", "train", "--resume", resume])])
+            run_training(run, config, resume=True, time_limit_min=time_limit)
+            return
         sets = list(overrides) + ([f"seed={seed}"] if seed is not None else [])
         config = load_config(preset, sets, config_file)
         if dry_run:
             console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
             return
-        from fcg.errors import FcgError
+        run = Registry(root or config.logging.runs_root).create(config, name=name, tags=_tags(tags), group=group)
+        console.print(f"run {run.id} in {run.path}")
+        run_training(run, config, resume=False, time_limit_min=time_limit)
 
-        raise FcgError("the trainer is not built yet in this checkout: use --dry-run")
+    @app.command()
+    def sweep(
+        name: str = typer.Argument(..., help="curriculum | reward"),
+        seeds: int = typer.Option(3, "--seeds", help="runs per variant (seeds 0..N-1 + --seed)"),
+        preset: str = typer.Option("paper-explicit", "--preset", "-p"),
+        overrides: list[str] = typer.Option([], "--set", "-s", help="applied to every variant"),
+        seed: int = typer.Option(0, "--seed", help="first seed"),
+        prefix: str = typer.Option(None, "--prefix", help="group prefix (default: the sweep name)"),
+        time_limit: float = typer.Option(None, "--time-limit", help="minutes for this process (resumable)"),
+        root: str = RootOption,
+    ) -> None:
+        """The paper's ablations, each variant a group of seeded runs, trained one after another.
+
+        Re-running the same command skips finished runs and resumes interrupted ones, so a sweep
+        can be spread over several processes.
+        """
+        import time
+
+        from fcg.train.sweep import plan_sweep
+
+        start = time.monotonic()
+        plan = plan_sweep(name, preset, list(overrides), seeds, seed, prefix)
+        runs_root = root or load_config(preset, list(overrides)).logging.runs_root
+        registry = Registry(runs_root)
+        for item in plan:
+            existing = [
+                r for r in registry.list() if r.meta().get("group") == item.group and r.meta().get("seed") == item.seed
+            ]
+            remaining = None if time_limit is None else time_limit - (time.monotonic() - start) / 60
+            if remaining is not None and remaining <= 0.2:
+                console.print("sweep: time limit reached; run the same command again to continue")
+                return
+            if existing and existing[-1].meta().get("status") == "finished":
+                console.print(f"sweep: {item.group} seed {item.seed} finished already ({existing[-1].id})")
+                continue
+            if existing:
+                from fcg.runs.metrics import truncate_metrics
+                from fcg.train.checkpoint import list_checkpoints
+
+                run = existing[-1]
+                has_checkpoint = bool(list_checkpoints(run.checkpoints))
+                if not has_checkpoint:
+                    truncate_metrics(run.path, -1)  # starts over: drop what the lost attempt logged
+                console.print(f"sweep: resuming {item.group} seed {item.seed} ({run.id})")
+                done = run_training(run, run.config(), resume=has_checkpoint, time_limit_min=remaining)
+            else:
+                config = load_config(preset, item.overrides)
+                run = registry.create(config, name=item.run_name, tags=[f"sweep-{name}"], group=item.group)
+                console.print(f"sweep: {item.group} seed {item.seed}: run {run.id}")
+                done = run_training(run, config, resume=False, time_limit_min=remaining)
+            if not done:
+                console.print("sweep: time limit reached; run the same command again to continue")
+                return
+        groups = sorted({item.group for item in plan})
+        console.print("sweep complete; compare with: fcg runs compare " + " ".join(f"--group {g}" for g in groups))
+

@@ -1,0 +1,138 @@
+"""Training checkpoints: one atomic ``.npz`` file per checkpoint under ``<run>/checkpoints/``.
+
+A file ``ckpt-<env_steps:012d>.npz`` holds every leaf of the :class:`~fcg.train.ppo.TrainState`
+(network params, Adam moments and count, observation normalisers, learning rate, RNG key) as
+arrays ``leaf_00000``, ... in tree-flattening order, and ``__meta__``: UTF-8 JSON with the format
+version, each leaf's path, shape and dtype, the step counters (update, env_steps), accumulated
+training wall time, the curriculum scheduler state (stage and success windows) and the host
+bookkeeping. The env state is not saved: a resumed run re-resets its envs (an episode in flight
+at the checkpoint is lost, which shifts nothing but the episode statistics of the first rollout).
+
+Files are written through :func:`fcg.utils.atomic.atomic_open` (temp file, fsync, rename), and the
+zip container checks a CRC-32 of every member on reading, so a torn or truncated file (a copy cut
+short) is detected; :func:`load_latest` then names the file and falls back to the previous one.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from fcg.errors import RunError
+from fcg.utils.atomic import atomic_open
+
+FORMAT_VERSION = 1
+_NAME_RE = re.compile(r"^ckpt-(\d{12})\.npz$")
+
+
+class CheckpointError(RunError):
+    pass
+
+
+def checkpoint_name(env_steps: int) -> str:
+    return f"ckpt-{env_steps:012d}.npz"
+
+
+def list_checkpoints(folder: str | Path) -> list[Path]:
+    """Checkpoint files of a folder, oldest first (by env steps in the name)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _NAME_RE.match(p.name))]
+    return [p for _, p in sorted(found)]
+
+
+def _leaf_paths(tree: Any) -> list[str]:
+    return [jax.tree_util.keystr(path) for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]]
+
+
+def save_checkpoint(folder: str | Path, state: Any, meta: dict[str, Any], keep: int) -> Path:
+    """Write ``state`` (a pytree) and ``meta`` (JSON-able, must hold ``env_steps``) atomically, then
+    delete all but the newest ``keep`` checkpoints."""
+    folder = Path(folder)
+    leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(state)]
+    full_meta = {
+        **meta,
+        "format_version": FORMAT_VERSION,
+        "leaves": [
+            {"path": p, "shape": list(x.shape), "dtype": str(x.dtype)}
+            for p, x in zip(_leaf_paths(state), leaves, strict=True)
+        ],
+    }
+    arrays = {f"leaf_{i:05d}": x for i, x in enumerate(leaves)}
+    arrays["__meta__"] = np.frombuffer(json.dumps(full_meta).encode(), dtype=np.uint8)
+    path = folder / checkpoint_name(int(meta["env_steps"]))
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    with atomic_open(path, "wb") as handle:
+        handle.write(buffer.getvalue())
+    for old in list_checkpoints(folder)[:-keep]:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
+    """The state (with ``template``'s tree structure) and meta of one file; CheckpointError names
+    the file and what is wrong with it."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}  # reading every member verifies its CRC
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such checkpoint") from None
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
+        raise CheckpointError(f"{path}: corrupt or partial checkpoint ({exc})") from None
+    if "__meta__" not in arrays:
+        raise CheckpointError(f"{path}: not a checkpoint (no __meta__ entry)")
+    try:
+        meta = json.loads(arrays.pop("__meta__").tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{path}: corrupt metadata ({exc})") from None
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: format version {meta.get('format_version')}, expected {FORMAT_VERSION}")
+    template_leaves, treedef = jax.tree_util.tree_flatten(template)
+    paths = _leaf_paths(template)
+    if len(arrays) != len(template_leaves):
+        raise CheckpointError(
+            f"{path}: {len(arrays)} arrays, the configured model has {len(template_leaves)}: "
+            "written for a different network or env"
+        )
+    leaves = []
+    for i, (expected, leaf_path) in enumerate(zip(template_leaves, paths, strict=True)):
+        value = arrays[f"leaf_{i:05d}"]
+        expected = np.asarray(expected)
+        if value.shape != expected.shape or value.dtype != expected.dtype:
+            raise CheckpointError(
+                f"{path}: {leaf_path} is {value.dtype}{list(value.shape)}, the configured model needs "
+                f"{expected.dtype}{list(expected.shape)}: written for a different network or env"
+            )
+        leaves.append(value)
+    return jax.tree_util.tree_unflatten(treedef, leaves), meta
+
+
+def load_latest(
+    folder: str | Path, template: Any, warn: Callable[[str], None] | None = None
+) -> tuple[Any, dict[str, Any], Path]:
+    """The newest readable checkpoint; unreadable newer ones are reported through ``warn``."""
+    candidates = list_checkpoints(folder)
+    if not candidates:
+        raise CheckpointError(f"{folder}: no checkpoints to resume from")
+    errors = []
+    for path in reversed(candidates):
+        try:
+            state, meta = load_checkpoint(path, template)
+        except CheckpointError as exc:
+            errors.append(str(exc))
+            if warn is not None:
+                warn(f"{exc}; trying the previous checkpoint")
+            continue
+        return state, meta, path
+    raise CheckpointError(f"{folder}: no readable checkpoint: " + "; ".join(errors))

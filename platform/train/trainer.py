@@ -1,0 +1,279 @@
+"""The host loop around the jitted PPO update: curriculum, logging, progress, checkpoints, resume.
+
+Everything heavy happens in ``ppo.make_update`` (one jitted call per update); this loop only
+moves a few scalars per update to the host, feeds the curriculum scheduler, logs, draws the
+progress display and writes checkpoints.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from fcg.config import Config
+from fcg.errors import FcgError
+from fcg.runs.metrics import truncate_metrics
+from fcg.runs.registry import Run, device_description, now_iso
+from fcg.train import ppo
+from fcg.train.checkpoint import load_latest, save_checkpoint
+from fcg.train.curriculum import CurriculumScheduler
+
+
+def make_env(config: Config, mode: str = "train", num_envs: int | None = None):
+    """The env ``config.env.kind`` names, batched over ``num_envs`` (default: the mode's setting).
+
+    The MJX env is built by ``fcg.env.make_env(config, num_envs=..., mode=...)``; ``mode='eval'``
+    asks for the evaluation protocol's behaviour (docs/training.md).
+    """
+    n = num_envs or (config.ppo.num_envs if mode == "train" else config.eval.num_envs)
+    if config.env.kind == "toy":
+        from fcg.train.toy import ToyReachEnv
+
+        return ToyReachEnv(config, n, mode=mode)
+    try:
+        from fcg.env import make_env as make_mjx_env
+    except ImportError:
+        raise FcgError(
+            "env.kind=mjx: the MJX env (fcg.env.make_env) is not in this checkout; "
+            "train the trainer's test task with --preset toy or --set env.kind=toy"
+        ) from None
+    return make_mjx_env(config, num_envs=n, mode=mode)
+
+
+def enable_compilation_cache(runs_root: str | Path) -> Path:
+    """Persistent XLA cache: ``$FCG_HOME/jax-cache`` if FCG_HOME is set, else ``<runs_root>/.jax-cache``.
+
+    A restarted or resumed process then loads its compiled update instead of compiling again.
+    """
+    home = os.environ.get("FCG_HOME")
+    folder = Path(home) / "jax-cache" if home else Path(runs_root) / ".jax-cache"
+    folder.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    return folder
+
+
+def instance_names(env) -> list[str]:
+    return list(getattr(env, "instance_names", [f"instance_{i}" for i in range(env.num_instances)]))
+
+
+def instance_categories(env) -> tuple[list[str], np.ndarray]:
+    """(category names, category index of every instance)."""
+    names = list(getattr(env, "categories", ["all"]))
+    index = np.asarray(getattr(env, "instance_category", np.zeros(env.num_instances, int)))
+    return names, index
+
+
+@dataclass
+class _Window:
+    """Sums over the updates since the last log line."""
+
+    num_instances: int
+    updates: int = 0
+    episodes: np.ndarray = field(init=False)
+    successes: np.ndarray = field(init=False)
+    return_sum: float = 0.0
+    length_sum: float = 0.0
+    metric_sums: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.episodes = np.zeros(self.num_instances)
+        self.successes = np.zeros(self.num_instances)
+
+    def add(self, stats: dict[str, Any]) -> None:
+        self.updates += 1
+        self.episodes += stats["instance_episodes"]
+        self.successes += stats["instance_successes"]
+        self.return_sum += float(stats["episode_return_sum"])
+        self.length_sum += float(stats["episode_length_sum"])
+        for key, value in stats["metrics"].items():
+            self.metric_sums[key] = self.metric_sums.get(key, 0.0) + float(value)
+
+
+def summarize(window: _Window, stats: dict[str, Any], env, scheduler: CurriculumScheduler) -> dict[str, float]:
+    """The metrics of one log line: success overall, per category and per instance (episodes that
+    ended since the last line), curriculum, reward terms (``reward/<term>``: per-step mean of the
+    env's ``metrics[term]``), other env metrics (``env/<key>``), losses of the last update."""
+    out: dict[str, float] = {}
+    episodes, successes = window.episodes, window.successes
+    total = episodes.sum()
+    if total > 0:
+        out["train/success"] = successes.sum() / total
+        out["train/episode_return"] = window.return_sum / total
+        out["train/episode_length"] = window.length_sum / total
+    out["train/episodes"] = total
+    categories, cat_index = instance_categories(env)
+    for c, name in enumerate(categories):
+        mask = cat_index == c
+        if episodes[mask].sum() > 0:
+            out[f"train/success/{name}"] = successes[mask].sum() / episodes[mask].sum()
+    for i, name in enumerate(instance_names(env)):
+        if episodes[i] > 0:
+            out[f"train/success_instance/{name}"] = successes[i] / episodes[i]
+    out["curriculum/stage"] = scheduler.stage
+    window_rates = scheduler.window_success()
+    if np.isfinite(window_rates).any():
+        out["curriculum/min_instance_success"] = float(np.nanmin(window_rates))
+    for key, value in window.metric_sums.items():
+        if key == "success":
+            continue
+        prefix = "reward/" if key.startswith("r_") else "env/"
+        out[prefix + key] = value / window.updates
+    for key, value in stats.items():
+        if key.startswith("loss/"):
+            out[key] = float(value)
+    out["train/lr"] = float(stats["lr"])
+    out["train/action_std"] = float(stats["action_std"])
+    out["train/value_mean"] = float(stats["value_mean"])
+    return out
+
+
+@dataclass
+class TrainResult:
+    env_steps: int
+    updates: int
+    total_updates: int
+    stage: int
+    wall_time: float
+    checkpoint: Path | None
+    last_metrics: dict[str, float]
+
+    @property
+    def complete(self) -> bool:
+        return self.updates >= self.total_updates
+
+
+def train(
+    run: Run,
+    config: Config,
+    *,
+    resume: bool = False,
+    stop_after_updates: int | None = None,
+    time_limit_s: float | None = None,
+    console: Console | None = None,
+    show_progress: bool = True,
+) -> TrainResult:
+    """Train (or continue) ``run`` until ``ppo.total_env_steps``, a time limit or an update budget.
+
+    ``stop_after_updates`` and ``time_limit_s`` end this process early with a checkpoint, so a run
+    can be split over several processes; ``resume=True`` continues from the newest readable
+    checkpoint. Ctrl-C / SIGTERM also writes a checkpoint before the exception propagates.
+    """
+    console = console or Console()
+    cfg = config.ppo
+    enable_compilation_cache(run.path.parent)
+    env = make_env(config, "train")
+    run.update_meta(device=device_description())
+    steps_per_update = cfg.num_envs * cfg.rollout_steps
+    total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
+    seed_key = jax.random.PRNGKey(config.seed)
+    k_init, k_env = jax.random.split(seed_key)
+    state = ppo.init_train_state(k_init, env.obs_size, env.privileged_obs_size, env.action_size, cfg)
+    scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
+    update, wall_offset, checkpoint_path = 0, 0.0, None
+    if resume:
+        state, meta, checkpoint_path = load_latest(
+            run.checkpoints, state, warn=lambda msg: console.print(f"[yellow]warning: {msg}[/yellow]")
+        )
+        state = jax.tree.map(jnp.asarray, state)
+        scheduler.load_state_dict(meta["curriculum"])
+        update, wall_offset = int(meta["update"]), float(meta["wall_time"])
+        truncate_metrics(run.path, int(meta["env_steps"]))
+        k_env = jax.random.fold_in(k_env, update)  # fresh episodes, not a replay of the first ones
+        console.print(
+            f"resumed from {checkpoint_path.name}: update {update}/{total_updates}, "
+            f"{int(meta['env_steps']):,} env steps, stage {scheduler.stage}"
+        )
+    carry = ppo.start_carry(env, k_env, scheduler.stage)
+    update_fn = jax.jit(ppo.make_update(env, cfg, config.env.privileged_critic))
+
+    def save(reason: str) -> Path:
+        meta = {
+            "run_id": run.id, "update": update, "total_updates": total_updates,
+            "env_steps": update * steps_per_update, "wall_time": wall_offset + time.monotonic() - t_start,
+            "curriculum": scheduler.state_dict(), "seed": config.seed, "time": now_iso(), "reason": reason,
+        }  # fmt: skip
+        return save_checkpoint(run.checkpoints, jax.device_get(state), meta, config.logging.keep_checkpoints)
+
+    t_start = time.monotonic()
+    last_checkpoint_time = t_start
+    window = _Window(env.num_instances)
+    last_metrics: dict[str, float] = {}
+    last_log_time, last_log_update = t_start, update
+    updates_this_process = 0
+    progress = Progress(
+        TextColumn("[bold]train[/bold]"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+        TextColumn("{task.fields[info]}"), console=console, disable=not show_progress, transient=False,
+    )  # fmt: skip
+    with run.metrics_writer(tensorboard=config.logging.tensorboard) as writer, progress:
+        task = progress.add_task("train", total=total_updates, completed=update, info="compiling...")
+        try:
+            while update < total_updates:
+                state, carry, stats = update_fn(state, carry, jnp.float32(update / total_updates))
+                stats = jax.device_get(stats)
+                update += 1
+                updates_this_process += 1
+                window.add(stats)
+                env_steps = update * steps_per_update
+                wall = wall_offset + time.monotonic() - t_start
+                if scheduler.record(stats["instance_episodes"], stats["instance_successes"]):
+                    writer.log(
+                        env_steps,
+                        {"event": "curriculum_advance", "curriculum/stage": scheduler.stage,
+                         "curriculum/stage_name": scheduler.stage_config.name},
+                        wall,
+                    )  # fmt: skip
+                    progress.console.print(
+                        f"curriculum: stage {scheduler.stage - 1} -> {scheduler.stage} "
+                        f"({scheduler.stage_config.name}) at {env_steps:,} env steps"
+                    )
+                    carry = ppo.set_stage(carry, scheduler.stage)
+                last = update == total_updates
+                if update % config.logging.log_every_updates == 0 or last:
+                    now = time.monotonic()
+                    metrics = summarize(window, stats, env, scheduler)
+                    metrics["perf/steps_per_s"] = (update - last_log_update) * steps_per_update / (now - last_log_time)
+                    writer.log(env_steps, metrics, wall)
+                    last_metrics = metrics
+                    window = _Window(env.num_instances)
+                    last_log_time, last_log_update = now, update
+                    categories = " ".join(
+                        f"{k.split('/')[-1]} {100 * v:.0f}%" for k, v in metrics.items() if k.startswith("train/success/")
+                    )
+                    progress.update(
+                        task, completed=update,
+                        info=f"{env_steps:,} steps | {metrics['perf/steps_per_s']:,.0f} steps/s | "
+                        f"stage {scheduler.stage} | success {100 * metrics.get('train/success', 0):.0f}% "
+                        f"({categories})",
+                    )  # fmt: skip
+                else:
+                    progress.update(task, completed=update)
+                out_of_budget = (stop_after_updates is not None and updates_this_process >= stop_after_updates) or (
+                    time_limit_s is not None and time.monotonic() - t_start >= time_limit_s
+                )
+                due = time.monotonic() - last_checkpoint_time >= 60 * config.logging.checkpoint_every_min
+                if last or out_of_budget or due:
+                    checkpoint_path = save("end" if last else "budget" if out_of_budget else "periodic")
+                    last_checkpoint_time = time.monotonic()
+                if out_of_budget:
+                    break
+        except KeyboardInterrupt:
+            if update > 0:
+                checkpoint_path = save("interrupted")
+                progress.console.print(f"interrupted: checkpoint {checkpoint_path.name} written")
+            raise
+    return TrainResult(
+        env_steps=update * steps_per_update, updates=update, total_updates=total_updates,
+        stage=scheduler.stage, wall_time=wall_offset + time.monotonic() - t_start,
+        checkpoint=checkpoint_path, last_metrics=last_metrics,
+    )  # fmt: skip
