@@ -36,11 +36,13 @@ def _root(
 
 
 def _mount() -> None:
+    from fcg.evaluate.cli import register as register_eval
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
     register_train(app)
+    register_eval(app)
 
 
 _mount()

@@ -27,6 +27,7 @@ SUCCESS_RADIUS = 0.05
 NEAR_RANGE = (0.12, 0.3)  # stage "near": start distance from the target
 OBS_NOISE = 0.01
 TERMS = ("r_hp", "r_T")
+TRAIN_PER_CATEGORY, TEST_PER_CATEGORY = 2, 1
 
 
 @jax.tree_util.register_dataclass
@@ -48,10 +49,10 @@ class State:
         return dataclasses.replace(self, **fields)
 
 
-def _targets(num_instances: int) -> jax.Array:
-    """Fixed, well-separated target points on a circle of radius 0.6."""
-    angles = jnp.arange(num_instances) * (2 * jnp.pi / num_instances)
-    return 0.6 * jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)
+def _targets(num_instances: int, radius: float, offset: float = 0.0) -> jax.Array:
+    """Fixed, evenly spaced target points on a circle (``offset`` in spacings)."""
+    angles = (jnp.arange(num_instances) + offset) * (2 * jnp.pi / num_instances)
+    return radius * jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)
 
 
 class ToyReachEnv:
@@ -59,19 +60,28 @@ class ToyReachEnv:
 
     action_size = 11
 
-    def __init__(self, config: Config, num_envs: int, mode: str = "train", instances_per_category: int = 2):
+    def __init__(self, config: Config, num_envs: int, mode: str = "train"):
         if mode not in ("train", "eval"):
             raise ValueError(mode)
         self.num_envs = num_envs
         self.mode = mode
         self.categories = tuple(config.dataset.categories) or CATEGORIES
-        self.num_instances = instances_per_category * len(self.categories)
-        self.instance_names = [
-            f"{cat}_{i:02d}" for i in range(instances_per_category) for cat in self.categories
-        ]
-        self.instance_category = jnp.arange(self.num_instances) % len(self.categories)
+        c = len(self.categories)
+        # like the dataset's train/test split: TRAIN_PER_CATEGORY train targets per category on one
+        # circle and TEST_PER_CATEGORY unseen ones on a smaller circle
+        train = _targets(TRAIN_PER_CATEGORY * c, radius=0.6)
+        test = _targets(TEST_PER_CATEGORY * c, radius=0.35, offset=0.5)
+        chosen = {"train": [train], "test": [test], "all": [train, test]}[config.env.split]
+        self.targets = jnp.concatenate(chosen)
+        counts = {"train": [TRAIN_PER_CATEGORY], "test": [TEST_PER_CATEGORY], "all": [TRAIN_PER_CATEGORY, TEST_PER_CATEGORY]}
+        names, first = [], {"train": 0, "test": TRAIN_PER_CATEGORY}
+        for split, per_category in zip(("train", "test") if config.env.split == "all" else (config.env.split,),
+                                       counts[config.env.split], strict=True):  # fmt: skip
+            names += [f"{cat}_{first[split] + i:02d}" for i in range(per_category) for cat in self.categories]
+        self.instance_names = names
+        self.num_instances = len(names)
+        self.instance_category = jnp.arange(self.num_instances) % c
         self.episode_steps = config.eval.episode_steps if mode == "eval" else config.env.episode_steps
-        self.targets = _targets(self.num_instances)
         self.stage_placement = [s.placement for s in config.curriculum.stages]
         disabled = set(config.reward.disabled)
         if "r_man" in disabled:

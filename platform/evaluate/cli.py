@@ -1,0 +1,46 @@
+"""``fcg eval RUN|CHECKPOINT [--split train|test|all] [--attempts N]``."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import typer
+from rich.console import Console
+from rich.markdown import Markdown
+from rich.progress import Progress
+
+console = Console()
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("eval")
+    def eval_command(
+        target: str = typer.Argument(..., help="run (id, prefix, name, folder) or checkpoint file"),
+        split: str = typer.Option("all", "--split", help="train | test | all"),
+        attempts: int = typer.Option(None, "--attempts", help="attempts per object (default: eval.attempts)"),
+        seed: int = typer.Option(0, "--seed"),
+        root: str = typer.Option("runs", "--root", envvar="FCG_RUNS", help="runs folder"),
+    ) -> None:
+        """Evaluate a checkpoint with the paper's protocol; writes <run>/eval/results.{json,md}."""
+        from fcg.errors import ConfigError
+        from fcg.evaluate.evaluate import evaluate_run, resolve_target
+        from fcg.evaluate.table import markdown
+
+        valid: tuple[Literal["train", "test", "all"], ...] = ("train", "test", "all")
+        if split not in valid:
+            raise ConfigError(f"--split {split!r}: use one of {', '.join(valid)}")
+        if attempts is not None and attempts < 1:
+            raise ConfigError(f"--attempts must be >= 1, got {attempts}")
+        run, checkpoint = resolve_target(target, root)
+        console.print(f"evaluating {run.id} / {checkpoint.name}")
+        with Progress(console=console) as progress:
+            tasks: dict[str, int] = {}
+
+            def report(name: str, done: int, total: int) -> None:
+                if name not in tasks:
+                    tasks[name] = progress.add_task(f"eval {name}", total=total)
+                progress.update(tasks[name], completed=done)
+
+            results = evaluate_run(run, checkpoint, split, attempts, seed, progress=report)
+        console.print(Markdown(markdown(results)))
+        console.print(f"wrote {run.eval_dir / 'results.json'} and results.md")

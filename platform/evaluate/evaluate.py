@@ -1,0 +1,92 @@
+"""Evaluate a run's checkpoint with the paper's protocol and write its results."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fcg.config import Config
+from fcg.errors import RunError
+from fcg.evaluate.protocol import run_attempts
+from fcg.evaluate.table import split_results, write_results
+from fcg.runs.registry import Registry, Run
+from fcg.train import ppo
+from fcg.train.checkpoint import list_checkpoints, load_checkpoint
+from fcg.train.trainer import enable_compilation_cache, instance_categories, instance_names, make_env
+
+
+def resolve_target(target: str, root: str | Path) -> tuple[Run, Path]:
+    """A run (id, prefix, name, folder) -> its newest checkpoint; a checkpoint file -> its run."""
+    path = Path(target)
+    if path.is_file():
+        run_dir = path.resolve().parent.parent
+        if not (run_dir / "meta.json").exists():
+            raise RunError(f"{path}: not inside a run's checkpoints/ folder")
+        return Run(run_dir), path
+    run = Registry(root).get(target)
+    checkpoints = list_checkpoints(run.checkpoints)
+    if not checkpoints:
+        raise RunError(f"{run.checkpoints}: the run has no checkpoint to evaluate")
+    return run, checkpoints[-1]
+
+
+def eval_env(config: Config, split: str):
+    """The eval-mode env of one split, with a whole number of slots per instance."""
+    cfg = config.model_copy(deep=True)
+    cfg.env.split = split
+    env = make_env(cfg, "eval")
+    if env.num_envs % env.num_instances:
+        per = max(1, round(env.num_envs / env.num_instances))
+        env = make_env(cfg, "eval", num_envs=per * env.num_instances)
+    return env
+
+
+def deterministic_policy(config: Config, env, state: ppo.TrainState) -> Callable[[jax.Array], jax.Array]:
+    policy = ppo.make_policy(config.ppo)
+    return lambda obs: jnp.clip(policy.actor_mean(state.params, state.obs_stats, obs), -1.0, 1.0)
+
+
+def load_policy_state(config: Config, env, checkpoint: Path) -> tuple[ppo.TrainState, dict[str, Any]]:
+    template = ppo.init_train_state(
+        jax.random.PRNGKey(0), env.obs_size, env.privileged_obs_size, env.action_size, config.ppo
+    )
+    state, meta = load_checkpoint(checkpoint, template)
+    return jax.tree.map(jnp.asarray, state), meta
+
+
+def evaluate_run(
+    run: Run, checkpoint: Path, split: str = "all", attempts: int | None = None, seed: int = 0,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> dict[str, Any]:
+    """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``."""
+    config = run.config()
+    enable_compilation_cache(run.path.parent)
+    attempts = attempts or config.eval.attempts
+    splits = ["train", "test"] if split == "all" else [split]
+    stage = len(config.curriculum.stages) - 1  # full difficulty: rotations sampled as in training
+    results: dict[str, Any] = {
+        "run": run.id, "checkpoint": checkpoint.name, "representation": config.env.representation,
+        "attempts_per_object": attempts, "episode_steps": config.eval.episode_steps, "confidence": 0.95,
+        "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
+    }  # fmt: skip
+    for i, name in enumerate(splits):
+        env = eval_env(config, name)
+        state, meta = load_policy_state(config, env, checkpoint)
+        results["env_steps"] = int(meta["env_steps"])
+        act = deterministic_policy(config, env, state)
+        outcome = run_attempts(
+            env, act, jax.random.fold_in(jax.random.PRNGKey(seed), i), attempts, stage, env.episode_steps,
+            progress=None if progress is None else (lambda b, n, name=name: progress(name, b, n)),
+        )
+        n, s = outcome.counts(env.num_instances)
+        categories, cat_index = instance_categories(env)
+        results["splits"][name] = split_results(
+            n, s, int(outcome.pregrasp.sum()), instance_names(env), np.asarray(cat_index), categories
+        )
+    write_results(run.eval_dir, results)
+    return results

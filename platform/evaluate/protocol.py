@@ -1,0 +1,96 @@
+"""The paper's evaluation protocol (SPEC.md): N attempts per object, rotations as in training.
+
+Each env slot plays exactly one attempt: its first episode from ``env.reset`` at the last
+curriculum stage (the full training distribution of rotations and placements), with the
+deterministic policy (the Gaussian's mean), for at most ``eval.episode_steps`` steps (paper:
+300). What counts as success is the env's to supply in ``mode='eval'``, in ``metrics['success']``
+of the step that ends the attempt:
+
+- explicit representation: once the pre-grasp (r_T condition) is reached, the env runs its
+  close-and-lift test (``eval.close_steps``, ``eval.lift_steps``, ``eval.lift_height``) and
+  reports whether the object stayed in the hand with the functional condition held; it may also
+  report ``metrics['pregrasp']`` (the pre-grasp alone), which is counted separately;
+- constraint representation: the r_T condition (constraint met and object lifted);
+- the toy env: the target reached.
+
+Contract with the env in eval mode: slot ``i`` holds instance ``i % num_instances`` (checked),
+so every object gets the same number of attempts.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from fcg.errors import FcgError
+
+
+@dataclass
+class Attempts:
+    """Per-attempt outcomes: instance index, success, pre-grasp reached, steps used."""
+
+    instance: np.ndarray
+    success: np.ndarray
+    pregrasp: np.ndarray
+    steps: np.ndarray
+
+    def counts(self, num_instances: int) -> tuple[np.ndarray, np.ndarray]:
+        """(attempts, successes) per instance."""
+        n = np.bincount(self.instance, minlength=num_instances)
+        s = np.bincount(self.instance, weights=self.success.astype(float), minlength=num_instances)
+        return n, s.round().astype(int)
+
+
+def make_batch_runner(env, act: Callable[[jax.Array], jax.Array], stage: int, steps: int):
+    """A jitted ``rng -> (instance, success, pregrasp, steps)`` that plays one attempt per slot."""
+
+    def run(rng):
+        state = env.reset(rng, stage)
+        n = state.reward.shape[0]
+        instance = state.info["instance_id"]
+        init = (state, jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, jnp.int32))
+
+        def body(carry, _):
+            state, finished, success, pregrasp, used = carry
+            state = env.step(state, act(state.obs))
+            ends_now = state.done & ~finished
+            success = jnp.where(ends_now, state.metrics["success"] > 0.5, success)
+            reached = state.metrics.get("pregrasp", state.metrics["success"]) > 0.5
+            pregrasp = pregrasp | (reached & ~finished)
+            used = jnp.where(finished, used, used + 1)
+            return (state, finished | state.done, success, pregrasp, used), None
+
+        (state, finished, success, pregrasp, used), _ = jax.lax.scan(body, init, None, length=steps)
+        return instance, success & finished, pregrasp, used
+
+    return jax.jit(run)
+
+
+def run_attempts(
+    env, act: Callable[[jax.Array], jax.Array], rng: jax.Array, attempts: int, stage: int, steps: int,
+    progress: Callable[[int, int], None] | None = None,
+) -> Attempts:
+    """``attempts`` attempts for every instance of ``env`` (batches of ``env.num_envs`` slots)."""
+    num_instances = env.num_instances
+    if env.num_envs % num_instances:
+        raise FcgError(f"eval env has {env.num_envs} slots, not a multiple of its {num_instances} instances")
+    per_batch = env.num_envs // num_instances
+    batches = math.ceil(attempts / per_batch)
+    runner = make_batch_runner(env, act, stage, steps)
+    parts = []
+    for b in range(batches):
+        instance, success, pregrasp, used = jax.device_get(runner(jax.random.fold_in(rng, b)))
+        expected = np.arange(env.num_envs) % num_instances
+        if not np.array_equal(np.asarray(instance), expected):
+            raise FcgError("eval env broke the protocol's contract: slot i must hold instance i % num_instances")
+        keep = np.arange(env.num_envs) // num_instances < attempts - b * per_batch  # no surplus attempts
+        parts.append([np.asarray(x)[keep] for x in (instance, success, pregrasp, used)])
+        if progress is not None:
+            progress(b + 1, batches)
+    instance, success, pregrasp, used = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    return Attempts(instance.astype(int), success.astype(bool), pregrasp.astype(bool), used.astype(int))

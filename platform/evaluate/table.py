@@ -1,0 +1,112 @@
+"""Evaluation results: ``eval/results.json`` and a Markdown table in the paper's layout.
+
+``results.json``::
+
+    {"run": id, "checkpoint": file name, "env_steps": int, "representation": "explicit",
+     "attempts_per_object": 100, "episode_steps": 300, "confidence": 0.95,
+     "interval_methods": {"table": "wald", "also": "wilson"},
+     "splits": {"train": {"categories": {"drill": cell, ..., "all": cell},
+                          "instances": {"drill_00": cell, ...},
+                          "pregrasp_rate": float}, "test": {...}}}
+
+where a cell is :func:`fcg.evaluate.stats.summarize_rate`'s dict (n, successes, rate,
+wald_half_width, wilson_low, wilson_high, wald_reliable). The Markdown table shows
+``mean +- half-width`` in percent per category and for all of them, train and test columns,
+as the paper's Tables; a dagger marks cells where the normal approximation is unreliable.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fcg.evaluate.stats import summarize_rate
+from fcg.utils.atomic import write_json, write_text
+
+
+def split_results(
+    attempts: np.ndarray, successes: np.ndarray, pregrasp: int, instance_names: list[str],
+    instance_category: np.ndarray, categories: list[str], confidence: float = 0.95,
+) -> dict[str, Any]:
+    """Cells per instance, per category and for all categories from per-instance counts."""
+    attempts, successes = np.asarray(attempts, int), np.asarray(successes, int)
+    cats: dict[str, Any] = {}
+    for c, name in enumerate(categories):
+        mask = np.asarray(instance_category) == c
+        if attempts[mask].sum() > 0:
+            cats[name] = summarize_rate(int(successes[mask].sum()), int(attempts[mask].sum()), confidence)
+    cats["all"] = summarize_rate(int(successes.sum()), int(attempts.sum()), confidence)
+    return {
+        "categories": cats,
+        "instances": {
+            name: summarize_rate(int(s), int(n), confidence)
+            for name, n, s in zip(instance_names, attempts, successes, strict=True) if n > 0
+        },
+        "pregrasp_rate": pregrasp / max(int(attempts.sum()), 1),
+    }  # fmt: skip
+
+
+def _label(category: str) -> str:
+    return "all" if category == "all" else category.replace("_", " ") + "s"
+
+
+def _cell(cell: dict[str, Any] | None) -> str:
+    if cell is None:
+        return "-"
+    dagger = "" if cell["wald_reliable"] else " †"
+    return f"{100 * cell['rate']:.1f} ± {100 * cell['wald_half_width']:.1f}{dagger}"
+
+
+def _wilson(cell: dict[str, Any] | None) -> str:
+    if cell is None:
+        return "-"
+    return f"[{100 * cell['wilson_low']:.1f}, {100 * cell['wilson_high']:.1f}] (n={cell['n']})"
+
+
+def markdown(results: dict[str, Any]) -> str:
+    splits = results["splits"]
+    columns = [s for s in ("train", "test") if s in splits]
+    categories: list[str] = []
+    for s in columns:
+        categories += [c for c in splits[s]["categories"] if c not in categories and c != "all"]
+    categories.append("all")
+    conf = round(100 * results["confidence"])
+    title = results.get("representation", "").capitalize() or "Success"
+    lines = [
+        f"# Evaluation of run {results['run']} ({results['checkpoint']}, {results['env_steps']:,} env steps)",
+        "",
+        f"{results['attempts_per_object']} attempts per object, {results['episode_steps']} steps per attempt. "
+        f"Success rates in %: mean ± {conf} % confidence interval (normal approximation, as in the paper).",
+        "",
+        f"| {title} | " + " | ".join(columns) + " |",
+        "|---|" + "---|" * len(columns),
+    ]
+    for cat in categories:
+        lines.append(f"| {_label(cat)} | " + " | ".join(_cell(splits[s]["categories"].get(cat)) for s in columns) + " |")
+    lines += [
+        "",
+        "† fewer than 5 successes or failures: the normal approximation is unreliable there; "
+        "see the Wilson score interval below.",
+        "",
+        f"{conf} % Wilson score intervals:",
+        "",
+        "| category | " + " | ".join(columns) + " |",
+        "|---|" + "---|" * len(columns),
+    ]
+    for cat in categories:
+        lines.append(f"| {_label(cat)} | " + " | ".join(_wilson(splits[s]["categories"].get(cat)) for s in columns) + " |")
+    for s in columns:
+        lines += ["", f"Per object ({s}), pre-grasp reached in {100 * splits[s]['pregrasp_rate']:.1f} % of attempts:", "",
+                  "| object | success |", "|---|---|"]  # fmt: skip
+        lines += [f"| {name} | {_cell(cell)} |" for name, cell in splits[s]["instances"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_results(folder: str | Path, results: dict[str, Any]) -> tuple[Path, Path]:
+    folder = Path(folder)
+    json_path, md_path = folder / "results.json", folder / "results.md"
+    write_json(json_path, results)
+    write_text(md_path, markdown(results))
+    return json_path, md_path
