@@ -46,9 +46,10 @@ def eval_env(config: Config, split: str):
     return env
 
 
-def deterministic_policy(config: Config, env, state: ppo.TrainState) -> Callable[[jax.Array], jax.Array]:
+def deterministic_policy(config: Config, state: ppo.TrainState) -> Callable[[jax.Array, jax.Array], jax.Array]:
+    """The Gaussian policy's mean, clipped to the action range (the key is unused)."""
     policy = ppo.make_policy(config.ppo)
-    return lambda obs: jnp.clip(policy.actor_mean(state.params, state.obs_stats, obs), -1.0, 1.0)
+    return lambda obs, key: jnp.clip(policy.actor_mean(state.params, state.obs_stats, obs), -1.0, 1.0)
 
 
 def load_policy_state(config: Config, env, checkpoint: Path) -> tuple[ppo.TrainState, dict[str, Any]]:
@@ -78,7 +79,7 @@ def evaluate_run(
         env = eval_env(config, name)
         state, meta = load_policy_state(config, env, checkpoint)
         results["env_steps"] = int(meta["env_steps"])
-        act = deterministic_policy(config, env, state)
+        act = deterministic_policy(config, state)
         outcome = run_attempts(
             env, act, jax.random.fold_in(jax.random.PRNGKey(seed), i), attempts, stage, env.episode_steps,
             progress=None if progress is None else (lambda b, n, name=name: progress(name, b, n)),

@@ -46,18 +46,20 @@ class Attempts:
         return n, s.round().astype(int)
 
 
-def make_batch_runner(env, act: Callable[[jax.Array], jax.Array], stage: int, steps: int):
-    """A jitted ``rng -> (instance, success, pregrasp, steps)`` that plays one attempt per slot."""
+def make_batch_runner(env, act: Callable[[jax.Array, jax.Array], jax.Array], stage: int, steps: int):
+    """A jitted ``rng -> (instance, success, pregrasp, steps)`` that plays one attempt per slot;
+    ``act(obs, key)`` gives the actions (the key is for baselines that act at random)."""
 
     def run(rng):
-        state = env.reset(rng, stage)
+        k_reset, k_act = jax.random.split(rng)
+        state = env.reset(k_reset, stage)
         n = state.reward.shape[0]
         instance = state.info["instance_id"]
         init = (state, jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, jnp.int32))
 
-        def body(carry, _):
+        def body(carry, key):
             state, finished, success, pregrasp, used = carry
-            state = env.step(state, act(state.obs))
+            state = env.step(state, act(state.obs, key))
             ends_now = state.done & ~finished
             success = jnp.where(ends_now, state.metrics["success"] > 0.5, success)
             reached = state.metrics.get("pregrasp", state.metrics["success"]) > 0.5
@@ -65,14 +67,14 @@ def make_batch_runner(env, act: Callable[[jax.Array], jax.Array], stage: int, st
             used = jnp.where(finished, used, used + 1)
             return (state, finished | state.done, success, pregrasp, used), None
 
-        (state, finished, success, pregrasp, used), _ = jax.lax.scan(body, init, None, length=steps)
+        (state, finished, success, pregrasp, used), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
         return instance, success & finished, pregrasp, used
 
     return jax.jit(run)
 
 
 def run_attempts(
-    env, act: Callable[[jax.Array], jax.Array], rng: jax.Array, attempts: int, stage: int, steps: int,
+    env, act: Callable[[jax.Array, jax.Array], jax.Array], rng: jax.Array, attempts: int, stage: int, steps: int,
     progress: Callable[[int, int], None] | None = None,
 ) -> Attempts:
     """``attempts`` attempts for every instance of ``env`` (batches of ``env.num_envs`` slots)."""

@@ -275,7 +275,7 @@ def sgd_epochs(state: TrainState, batch: Batch, policy: Policy, cfg: PPOConfig, 
         (_, parts), grads = grad_fn(
             params, minibatch, old_log_std, state.obs_stats, state.critic_stats, policy, cfg
         )
-        parts["loss/grad_norm"] = optax.global_norm(grads)
+        parts["loss/grad_norm"] = optax.tree.norm(grads)
         updates, opt_state = optimizer.update(grads, opt_state, params)
         params = jax.tree.map(lambda p, u: p - lr * u, params, updates)
         return (params, opt_state, lr), parts

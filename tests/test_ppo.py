@@ -1,0 +1,120 @@
+"""PPO building blocks against float64 references, and the jitted update lowering the loss."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fcg.config import PPOConfig
+from fcg.train import ppo
+
+
+def test_running_stats_match_numpy_over_batches():
+    rng = np.random.default_rng(0)
+    batches = [rng.normal(3.0, 2.0, size=(n, 4)) for n in (5, 17, 1, 40)]
+    stats = ppo.stats_init(4)
+    for b in batches:
+        stats = ppo.stats_update(stats, jnp.asarray(b, jnp.float32))
+    everything = np.concatenate(batches)
+    assert float(stats.count) == len(everything)
+    np.testing.assert_allclose(stats.mean, everything.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(ppo.stats_std(stats), everything.std(0), rtol=1e-4)
+
+
+def test_normalize_is_identity_before_data_and_clips():
+    stats = ppo.stats_init(2)
+    x = jnp.array([[3.0, -7.0]])
+    np.testing.assert_allclose(ppo.normalize(stats, x, 5.0), [[3.0, -5.0]])
+    stats = ppo.stats_update(stats, jnp.array([[0.0, 0.0], [2.0, 4.0]]))  # mean (1, 2), std (1, 2)
+    np.testing.assert_allclose(ppo.normalize(stats, jnp.array([[2.0, 0.0]]), 5.0), [[1.0, -1.0]], rtol=1e-5)
+
+
+def _gae_reference(rewards, values, dones, truncated, last_value, gamma, lam):
+    T = len(rewards)
+    adv = np.zeros_like(values)
+    next_adv, next_value = np.zeros_like(last_value), last_value
+    for t in reversed(range(T)):
+        r = rewards[t] + gamma * values[t] * truncated[t]
+        nd = 1.0 - dones[t]
+        delta = r + gamma * next_value * nd - values[t]
+        next_adv = delta + gamma * lam * nd * next_adv
+        adv[t] = next_adv
+        next_value = values[t]
+    return adv, adv + values
+
+
+def test_gae_matches_loop_reference_with_truncation():
+    rng = np.random.default_rng(1)
+    T, N = 7, 3
+    rewards, values = rng.normal(size=(T, N)), rng.normal(size=(T, N))
+    dones = np.zeros((T, N))
+    truncated = np.zeros((T, N))
+    dones[2, 0] = 1  # terminal
+    dones[4, 1] = truncated[4, 1] = 1  # time-out: bootstrapped
+    last = rng.normal(size=N)
+    adv, target = ppo.gae(*(jnp.asarray(x, jnp.float32) for x in (rewards, values, dones, truncated, last)), 0.95, 0.9)
+    ref_adv, ref_target = _gae_reference(rewards, values, dones, truncated, last, 0.95, 0.9)
+    np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(target, ref_target, rtol=1e-5, atol=1e-5)
+    # hand check of one entry: the terminal step t=2 of env 0 has advantage r - V
+    assert float(adv[2, 0]) == pytest.approx(rewards[2, 0] - values[2, 0], abs=1e-5)
+    # the truncated step t=4 of env 1 gets gamma * V(s_4) added and does not look past the reset
+    assert float(adv[4, 1]) == pytest.approx(rewards[4, 1] + 0.95 * values[4, 1] - values[4, 1], abs=1e-5)
+
+
+def test_gaussian_kl_and_log_prob_hand_values():
+    # KL(N(0,1) || N(1,1)) = 0.5; KL(N(0,1) || N(0,2^2)) = log 2 + 1/8 - 1/2
+    kl = ppo.gaussian_kl(jnp.zeros((1, 1)), jnp.zeros(1), jnp.ones((1, 1)), jnp.zeros(1))
+    assert float(kl[0]) == pytest.approx(0.5, abs=1e-6)
+    kl = ppo.gaussian_kl(jnp.zeros((1, 1)), jnp.zeros(1), jnp.zeros((1, 1)), jnp.log(jnp.array([2.0])))
+    assert float(kl[0]) == pytest.approx(np.log(2) + 1 / 8 - 0.5, abs=1e-6)
+    lp = ppo.gaussian_log_prob(jnp.zeros((1, 2)), jnp.zeros(2), jnp.array([[1.0, 0.0]]))
+    assert float(lp[0]) == pytest.approx(-0.5 - np.log(2 * np.pi), abs=1e-6)
+
+
+def test_adaptive_lr_follows_rl_games_rule():
+    lr = jnp.float32(1e-3)
+    assert float(ppo.adapt_lr(lr, jnp.float32(0.05), 0.016)) == pytest.approx(1e-3 / 1.5)
+    assert float(ppo.adapt_lr(lr, jnp.float32(0.001), 0.016)) == pytest.approx(1.5e-3)
+    assert float(ppo.adapt_lr(lr, jnp.float32(0.016), 0.016)) == pytest.approx(1e-3)
+    assert float(ppo.adapt_lr(jnp.float32(9e-3), jnp.float32(0.0), 0.016)) == pytest.approx(1e-2)  # capped
+
+
+def _fixed_batch(cfg, n=256, obs_size=6, action_size=3, seed=0):
+    rng = np.random.default_rng(seed)
+    f = lambda *s: jnp.asarray(rng.normal(size=s), jnp.float32)  # noqa: E731
+    return ppo.Batch(
+        obs=f(n, obs_size), critic_obs=f(n, obs_size + 1), action=f(n, action_size),
+        log_prob=jnp.full((n,), -3.0), mean=jnp.zeros((n, action_size)), value=jnp.zeros(n),
+        advantage=f(n), target=f(n),
+    )  # fmt: skip
+
+
+def test_jitted_update_lowers_the_ppo_loss_on_a_fixed_batch():
+    cfg = PPOConfig(num_envs=64, rollout_steps=4, num_minibatches=4, update_epochs=4, hidden_sizes=[32, 32],
+                    lr_schedule="constant", learning_rate=1e-3)  # fmt: skip
+    state = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, cfg)
+    batch = _fixed_batch(cfg)
+    policy = ppo.make_policy(cfg)
+    # the behaviour policy: log-probs and means of the initial parameters
+    mean = policy.actor_mean(state.params, state.obs_stats, batch.obs)
+    batch = batch._replace(
+        mean=mean, log_prob=ppo.gaussian_log_prob(mean, state.params["log_std"], batch.action),
+        value=policy.value(state.params, state.critic_stats, batch.critic_obs),
+    )  # fmt: skip
+    old_log_std = state.params["log_std"]
+
+    def loss(params):
+        return ppo.ppo_loss(params, batch, old_log_std, state.obs_stats, state.critic_stats, policy, cfg)
+
+    before, parts_before = loss(state.params)
+    new_state, parts = jax.jit(lambda s, b: ppo.sgd_epochs(s, b, policy, cfg, jnp.float32(0)))(state, batch)
+    after, parts_after = loss(new_state.params)
+    assert float(after) < float(before) - 0.05, (before, after)
+    # both parts improve: the surrogate (it starts at -mean(adv) with ratio 1) and the value loss
+    assert float(parts_after["loss/policy"]) < float(parts_before["loss/policy"]) - 0.02
+    assert float(parts_after["loss/value"]) < float(parts_before["loss/value"])
+    assert float(parts_before["loss/kl"]) == pytest.approx(0.0, abs=1e-6)
+    assert float(parts["loss/kl"]) > 0
+    # the optimiser state moved and Adam's count is epochs x minibatches
+    assert int(jax.tree.leaves(new_state.opt_state)[0]) == cfg.update_epochs * cfg.num_minibatches

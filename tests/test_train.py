@@ -1,0 +1,118 @@
+"""The trainer end to end on the toy task: it learns, and a split run ends where an unsplit one does."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fcg.cli import main
+from fcg.config import load_config
+from fcg.evaluate.evaluate import deterministic_policy, eval_env, load_policy_state
+from fcg.evaluate.protocol import run_attempts
+from fcg.runs.registry import Registry
+from fcg.train.checkpoint import list_checkpoints
+from fcg.train.sweep import plan_sweep
+from fcg.train.trainer import train
+
+
+def _config(tmp_path, *sets):
+    return load_config("toy", [f"logging.runs_root={tmp_path}", "logging.tensorboard=false", *sets])
+
+
+def _success(config, act, seed=0):
+    env = eval_env(config, "train")
+    stage = len(config.curriculum.stages) - 1
+    out = run_attempts(env, act, jax.random.PRNGKey(seed), 20, stage, env.episode_steps)
+    return out.success.mean()
+
+
+def test_policy_improves_clearly_over_random_on_the_full_task(tmp_path):
+    # no curriculum: start anywhere, the random policy rarely finds the 5 cm target
+    config = _config(tmp_path, "curriculum.enabled=false", "ppo.total_env_steps=40960")
+    run = Registry(tmp_path).create(config, name="learn")
+    result = train(run, config, show_progress=False)
+    assert result.complete and result.updates == 40
+    state, _ = load_policy_state(config, eval_env(config, "train"), result.checkpoint)
+    trained = _success(config, deterministic_policy(config, state))
+    random = _success(config, lambda obs, key: jax.random.uniform(key, (obs.shape[0], 11), minval=-1, maxval=1))
+    assert random < 0.5, random
+    assert trained >= 0.9 and trained > random + 0.4, (trained, random)
+
+
+def _steps(run):
+    return [r["step"] for r in run.metrics() if "train/success" in r]
+
+
+def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
+    """Tolerance: same update count, env steps and curriculum stage exactly; the final logged
+    training success within 0.1 of each other (resumes re-reset the envs, so episodes differ)."""
+    config = _config(tmp_path, "ppo.total_env_steps=30720")  # 30 updates of 64 x 16
+    registry = Registry(tmp_path)
+    whole = registry.create(config, name="whole")
+    a = train(whole, config, show_progress=False)
+    split = registry.create(config, name="split")
+    parts = [train(split, config, stop_after_updates=3, show_progress=False)]  # before the stage advance
+    parts.append(train(split, config, resume=True, stop_after_updates=12, show_progress=False))
+    parts.append(train(split, config, resume=True, show_progress=False))
+    assert [p.updates for p in parts] == [3, 15, 30]
+    assert [p.complete for p in parts] == [False, False, True]
+    b = parts[-1]
+    assert (b.updates, b.env_steps, b.stage) == (a.updates, a.env_steps, a.stage) == (30, 30720, 1)
+    assert abs(b.last_metrics["train/success"] - a.last_metrics["train/success"]) <= 0.1
+    # the metrics file reads as one run: increasing steps, no record repeated, same last step
+    steps = _steps(split)
+    assert steps == sorted(set(steps)) and steps[-1] == _steps(whole)[-1] == 30720
+    # the curriculum advanced exactly once in the split run's record too
+    events = [r for r in split.metrics() if r.get("event") == "curriculum_advance"]
+    assert len(events) == 1
+    assert len(list_checkpoints(split.checkpoints)) <= config.logging.keep_checkpoints
+
+
+def test_cli_time_limit_resume_and_eval(tmp_path):
+    root = str(tmp_path)
+    base = ["--preset", "toy", "--root", root, "--set", "ppo.total_env_steps=6144", "--set", "logging.tensorboard=false"]
+    main(["train", *base, "--name", "cli", "--time-limit", "0.00001"])  # stops after its first update
+    run = Registry(root).get("cli")
+    meta = run.meta()
+    assert meta["status"] == "interrupted" and meta["updates"] == 1
+    main(["train", "--resume", "cli", "--root", root])
+    meta = run.meta()
+    assert meta["status"] == "finished" and meta["updates"] == 6 and meta["env_steps"] == 6144
+    main(["eval", "cli", "--root", root, "--attempts", "3"])
+    results = json.loads((run.eval_dir / "results.json").read_text())
+    assert set(results["splits"]) == {"train", "test"}
+    assert results["splits"]["train"]["categories"]["all"]["n"] == 3 * 6  # 6 train objects
+    assert results["splits"]["test"]["categories"]["all"]["n"] == 3 * 3  # 3 unseen objects
+    assert (run.eval_dir / "results.md").read_text().startswith("# Evaluation of run")
+
+
+def test_resume_rejects_overrides(tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--resume", "x", "--set", "seed=1", "--root", str(tmp_path)])
+    assert exc.value.code == 2
+
+
+def test_sweep_plans_the_papers_ablations():
+    plan = plan_sweep("reward", "toy", [], seeds=2)
+    groups = sorted({p.group for p in plan})
+    assert groups == ["reward-full", "reward-no-r_hold", "reward-no-r_man", "reward-no-r_orient", "reward-no-r_reach"]
+    assert len(plan) == 10 and [p.seed for p in plan[:5]] == [0] * 5  # every variant's first seed first
+    no_man = next(p for p in plan if p.variant == "no-r_man" and p.seed == 1)
+    config = load_config("toy", no_man.overrides)
+    assert config.reward.disabled == ["r_man"] and config.seed == 1
+    off = next(p for p in plan_sweep("curriculum", "toy", [], seeds=1) if p.variant == "curriculum-off")
+    assert load_config("toy", off.overrides).curriculum.enabled is False
+
+
+def test_stage_reaches_the_env(tmp_path):
+    from fcg.train import ppo
+    from fcg.train.trainer import make_env
+
+    config = _config(tmp_path)
+    env = make_env(config)
+    carry = ppo.set_stage(ppo.start_carry(env, jax.random.PRNGKey(0), 0), 1)
+    assert np.all(np.asarray(carry.env_state.info["stage"]) == 1)
+    state = env.step(carry.env_state, jnp.zeros((env.num_envs, env.action_size)))
+    assert np.all(np.asarray(state.info["stage"]) == 1)
