@@ -52,7 +52,9 @@ def test_gae_matches_loop_reference_with_truncation():
     dones[2, 0] = 1  # terminal
     dones[4, 1] = truncated[4, 1] = 1  # time-out: bootstrapped
     last = rng.normal(size=N)
-    adv, target = ppo.gae(*(jnp.asarray(x, jnp.float32) for x in (rewards, values, dones, truncated, last)), 0.95, 0.9)
+    adv, target = ppo.gae(
+        *(jnp.asarray(x, jnp.float32) for x in (rewards, values, dones, truncated, last)), 0.95, 0.9
+    )
     ref_adv, ref_target = _gae_reference(rewards, values, dones, truncated, last, 0.95, 0.9)
     np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(target, ref_target, rtol=1e-5, atol=1e-5)

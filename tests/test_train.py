@@ -36,7 +36,9 @@ def test_policy_improves_clearly_over_random_on_the_full_task(tmp_path):
     assert result.complete and result.updates == 40
     state, _ = load_policy_state(config, eval_env(config, "train"), result.checkpoint)
     trained = _success(config, deterministic_policy(config, state))
-    random = _success(config, lambda obs, key: jax.random.uniform(key, (obs.shape[0], 11), minval=-1, maxval=1))
+    random = _success(
+        config, lambda obs, key: jax.random.uniform(key, (obs.shape[0], 11), minval=-1, maxval=1)
+    )
     assert random < 0.5, random
     assert trained >= 0.9 and trained > random + 0.4, (trained, random)
 
@@ -72,7 +74,16 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
 
 def test_cli_time_limit_resume_and_eval(tmp_path):
     root = str(tmp_path)
-    base = ["--preset", "toy", "--root", root, "--set", "ppo.total_env_steps=6144", "--set", "logging.tensorboard=false"]
+    base = [
+        "--preset",
+        "toy",
+        "--root",
+        root,
+        "--set",
+        "ppo.total_env_steps=6144",
+        "--set",
+        "logging.tensorboard=false",
+    ]
     main(["train", *base, "--name", "cli", "--time-limit", "0.00001"])  # stops after its first update
     run = Registry(root).get("cli")
     meta = run.meta()
@@ -97,7 +108,13 @@ def test_resume_rejects_overrides(tmp_path):
 def test_sweep_plans_the_papers_ablations():
     plan = plan_sweep("reward", "toy", [], seeds=2)
     groups = sorted({p.group for p in plan})
-    assert groups == ["reward-full", "reward-no-r_hold", "reward-no-r_man", "reward-no-r_orient", "reward-no-r_reach"]
+    assert groups == [
+        "reward-full",
+        "reward-no-r_hold",
+        "reward-no-r_man",
+        "reward-no-r_orient",
+        "reward-no-r_reach",
+    ]
     assert len(plan) == 10 and [p.seed for p in plan[:5]] == [0] * 5  # every variant's first seed first
     no_man = next(p for p in plan if p.variant == "no-r_man" and p.seed == 1)
     config = load_config("toy", no_man.overrides)

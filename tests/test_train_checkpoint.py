@@ -23,12 +23,19 @@ def _state(seed=0):
 
 
 def _meta(steps):
-    return {"env_steps": steps, "update": steps // 32, "wall_time": 1.5, "curriculum": {"stage": 1, "windows": []}}
+    return {
+        "env_steps": steps,
+        "update": steps // 32,
+        "wall_time": 1.5,
+        "curriculum": {"stage": 1, "windows": []},
+    }
 
 
 def test_round_trip_and_keep_last(tmp_path):
     state = _state(1)
-    state = state._replace(obs_stats=ppo.stats_update(state.obs_stats, jnp.ones((4, 5))), lr=jnp.float32(7e-4))
+    state = state._replace(
+        obs_stats=ppo.stats_update(state.obs_stats, jnp.ones((4, 5))), lr=jnp.float32(7e-4)
+    )
     for steps in (32, 64, 96, 128):
         save_checkpoint(tmp_path, state, _meta(steps), keep=2)
     assert [p.name for p in list_checkpoints(tmp_path)] == ["ckpt-000000000096.npz", "ckpt-000000000128.npz"]
@@ -63,7 +70,9 @@ def test_flipped_byte_is_detected(tmp_path):
 
 def test_wrong_network_is_a_clear_error(tmp_path):
     path = save_checkpoint(tmp_path, _state(1), _meta(32), keep=1)
-    other = ppo.init_train_state(jax.random.PRNGKey(0), 5, 6, 3, CFG.model_copy(update={"hidden_sizes": [16]}))
+    other = ppo.init_train_state(
+        jax.random.PRNGKey(0), 5, 6, 3, CFG.model_copy(update={"hidden_sizes": [16]})
+    )
     with pytest.raises(CheckpointError, match="different network"):
         load_checkpoint(path, other)
 

@@ -46,22 +46,30 @@ def eval_env(config: Config, split: str):
     return env
 
 
-def deterministic_policy(config: Config, state: ppo.TrainState) -> Callable[[jax.Array, jax.Array], jax.Array]:
+def deterministic_policy(
+    config: Config, state: ppo.TrainState
+) -> Callable[[jax.Array, jax.Array], jax.Array]:
     """The Gaussian policy's mean, clipped to the action range (the key is unused)."""
     policy = ppo.make_policy(config.ppo)
     return lambda obs, key: jnp.clip(policy.actor_mean(state.params, state.obs_stats, obs), -1.0, 1.0)
 
 
 def load_policy_state(config: Config, env, checkpoint: Path) -> tuple[ppo.TrainState, dict[str, Any]]:
-    template = ppo.init_train_state(
-        jax.random.PRNGKey(0), env.obs_size, env.privileged_obs_size, env.action_size, config.ppo
+    template = jax.eval_shape(
+        lambda: ppo.init_train_state(
+            jax.random.PRNGKey(0), env.obs_size, env.privileged_obs_size, env.action_size, config.ppo
+        )
     )
     state, meta = load_checkpoint(checkpoint, template)
     return jax.tree.map(jnp.asarray, state), meta
 
 
 def evaluate_run(
-    run: Run, checkpoint: Path, split: str = "all", attempts: int | None = None, seed: int = 0,
+    run: Run,
+    checkpoint: Path,
+    split: str = "all",
+    attempts: int | None = None,
+    seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``."""
@@ -81,7 +89,12 @@ def evaluate_run(
         results["env_steps"] = int(meta["env_steps"])
         act = deterministic_policy(config, state)
         outcome = run_attempts(
-            env, act, jax.random.fold_in(jax.random.PRNGKey(seed), i), attempts, stage, env.episode_steps,
+            env,
+            act,
+            jax.random.fold_in(jax.random.PRNGKey(seed), i),
+            attempts,
+            stage,
+            env.episode_steps,
             progress=None if progress is None else (lambda b, n, name=name: progress(name, b, n)),
         )
         n, s = outcome.counts(env.num_instances)

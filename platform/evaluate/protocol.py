@@ -67,14 +67,21 @@ def make_batch_runner(env, act: Callable[[jax.Array, jax.Array], jax.Array], sta
             used = jnp.where(finished, used, used + 1)
             return (state, finished | state.done, success, pregrasp, used), None
 
-        (state, finished, success, pregrasp, used), _ = jax.lax.scan(body, init, jax.random.split(k_act, steps))
+        (state, finished, success, pregrasp, used), _ = jax.lax.scan(
+            body, init, jax.random.split(k_act, steps)
+        )
         return instance, success & finished, pregrasp, used
 
     return jax.jit(run)
 
 
 def run_attempts(
-    env, act: Callable[[jax.Array, jax.Array], jax.Array], rng: jax.Array, attempts: int, stage: int, steps: int,
+    env,
+    act: Callable[[jax.Array, jax.Array], jax.Array],
+    rng: jax.Array,
+    attempts: int,
+    stage: int,
+    steps: int,
     progress: Callable[[int, int], None] | None = None,
 ) -> Attempts:
     """``attempts`` attempts for every instance of ``env`` (batches of ``env.num_envs`` slots)."""
@@ -89,7 +96,9 @@ def run_attempts(
         instance, success, pregrasp, used = jax.device_get(runner(jax.random.fold_in(rng, b)))
         expected = np.arange(env.num_envs) % num_instances
         if not np.array_equal(np.asarray(instance), expected):
-            raise FcgError("eval env broke the protocol's contract: slot i must hold instance i % num_instances")
+            raise FcgError(
+                "eval env broke the protocol's contract: slot i must hold instance i % num_instances"
+            )
         keep = np.arange(env.num_envs) // num_instances < attempts - b * per_batch  # no surplus attempts
         parts.append([np.asarray(x)[keep] for x in (instance, success, pregrasp, used)])
         if progress is not None:

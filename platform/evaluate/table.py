@@ -27,8 +27,13 @@ from fcg.utils.atomic import write_json, write_text
 
 
 def split_results(
-    attempts: np.ndarray, successes: np.ndarray, pregrasp: int, instance_names: list[str],
-    instance_category: np.ndarray, categories: list[str], confidence: float = 0.95,
+    attempts: np.ndarray,
+    successes: np.ndarray,
+    pregrasp: int,
+    instance_names: list[str],
+    instance_category: np.ndarray,
+    categories: list[str],
+    confidence: float = 0.95,
 ) -> dict[str, Any]:
     """Cells per instance, per category and for all categories from per-instance counts."""
     attempts, successes = np.asarray(attempts, int), np.asarray(successes, int)
@@ -84,7 +89,11 @@ def markdown(results: dict[str, Any]) -> str:
         "|---|" + "---|" * len(columns),
     ]
     for cat in categories:
-        lines.append(f"| {_label(cat)} | " + " | ".join(_cell(splits[s]["categories"].get(cat)) for s in columns) + " |")
+        lines.append(
+            f"| {_label(cat)} | "
+            + " | ".join(_cell(splits[s]["categories"].get(cat)) for s in columns)
+            + " |"
+        )
     lines += [
         "",
         "† fewer than 5 successes or failures: the normal approximation is unreliable there; "
@@ -96,7 +105,11 @@ def markdown(results: dict[str, Any]) -> str:
         "|---|" + "---|" * len(columns),
     ]
     for cat in categories:
-        lines.append(f"| {_label(cat)} | " + " | ".join(_wilson(splits[s]["categories"].get(cat)) for s in columns) + " |")
+        lines.append(
+            f"| {_label(cat)} | "
+            + " | ".join(_wilson(splits[s]["categories"].get(cat)) for s in columns)
+            + " |"
+        )
     for s in columns:
         lines += ["", f"Per object ({s}), pre-grasp reached in {100 * splits[s]['pregrasp_rate']:.1f} % of attempts:", "",
                   "| object | success |", "|---|---|"]  # fmt: skip

@@ -80,8 +80,8 @@ def save_checkpoint(folder: str | Path, state: Any, meta: dict[str, Any], keep: 
 
 
 def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
-    """The state (with ``template``'s tree structure) and meta of one file; CheckpointError names
-    the file and what is wrong with it."""
+    """The state (with ``template``'s tree structure, shapes and dtypes; ``template`` may be a
+    ``jax.eval_shape`` result) and meta of one file; CheckpointError names the file and the fault."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -97,7 +97,9 @@ def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"{path}: corrupt metadata ({exc})") from None
     if meta.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path}: format version {meta.get('format_version')}, expected {FORMAT_VERSION}")
+        raise CheckpointError(
+            f"{path}: format version {meta.get('format_version')}, expected {FORMAT_VERSION}"
+        )
     template_leaves, treedef = jax.tree_util.tree_flatten(template)
     paths = _leaf_paths(template)
     if len(arrays) != len(template_leaves):
@@ -108,11 +110,11 @@ def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any
     leaves = []
     for i, (expected, leaf_path) in enumerate(zip(template_leaves, paths, strict=True)):
         value = arrays[f"leaf_{i:05d}"]
-        expected = np.asarray(expected)
-        if value.shape != expected.shape or value.dtype != expected.dtype:
+        shape, dtype = tuple(expected.shape), np.dtype(expected.dtype)  # arrays or jax.ShapeDtypeStruct
+        if value.shape != shape or value.dtype != dtype:
             raise CheckpointError(
                 f"{path}: {leaf_path} is {value.dtype}{list(value.shape)}, the configured model needs "
-                f"{expected.dtype}{list(expected.shape)}: written for a different network or env"
+                f"{dtype}{list(shape)}: written for a different network or env"
             )
         leaves.append(value)
     return jax.tree_util.tree_unflatten(treedef, leaves), meta

@@ -53,7 +53,9 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def train(
         preset: str = typer.Option("smoke", "--preset", "-p", help=f"one of: {', '.join(preset_names())}"),
-        overrides: list[str] = typer.Option([], "--set", "-s", help="dotted override, e.g. ppo.num_envs=4096"),
+        overrides: list[str] = typer.Option(
+            [], "--set", "-s", help="dotted override, e.g. ppo.num_envs=4096"
+        ),
         config_file: str = typer.Option(None, "--config", help="YAML file layered over the preset"),
         dry_run: bool = typer.Option(False, "--dry-run", help="print the resolved config and exit"),
         seed: int = typer.Option(None, "--seed", help="shorthand for --set seed=N"),
@@ -61,19 +63,25 @@ def register(app: typer.Typer) -> None:
         tags: str = typer.Option(None, "--tags", help="comma-separated tags"),
         group: str = typer.Option(None, "--group", help="group of runs (seeds of one variant)"),
         resume: str = typer.Option(None, "--resume", help="continue this run (id, prefix, name or folder)"),
-        time_limit: float = typer.Option(None, "--time-limit", help="minutes; checkpoint and stop (resumable)"),
+        time_limit: float = typer.Option(
+            None, "--time-limit", help="minutes; checkpoint and stop (resumable)"
+        ),
         root: str = RootOption,
     ) -> None:
         """Train a policy with PPO (or continue one with --resume)."""
         if resume is not None:
             if overrides or config_file or seed is not None or name or tags or group:
-                raise ConfigError("--resume continues a run with its own config: drop --set/--config/--seed/--name/--tags/--group")
+                raise ConfigError(
+                    "--resume continues a run with its own config: drop --set/--config/--seed/--name/--tags/--group"
+                )
             run = Registry(root or "runs").get(resume)
             config = run.config()
             if dry_run:
                 console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
                 return
-            run.update_meta(resumes=[*run.meta().get("resumes", []), shlex.join(["fcg", "train", "--resume", resume])])
+            run.update_meta(
+                resumes=[*run.meta().get("resumes", []), shlex.join(["fcg", "train", "--resume", resume])]
+            )
             run_training(run, config, resume=True, time_limit_min=time_limit)
             return
         sets = list(overrides) + ([f"seed={seed}"] if seed is not None else [])
@@ -81,7 +89,9 @@ def register(app: typer.Typer) -> None:
         if dry_run:
             console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
             return
-        run = Registry(root or config.logging.runs_root).create(config, name=name, tags=_tags(tags), group=group)
+        run = Registry(root or config.logging.runs_root).create(
+            config, name=name, tags=_tags(tags), group=group
+        )
         console.print(f"run {run.id} in {run.path}")
         run_training(run, config, resume=False, time_limit_min=time_limit)
 
@@ -111,7 +121,9 @@ def register(app: typer.Typer) -> None:
         registry = Registry(runs_root)
         for item in plan:
             existing = [
-                r for r in registry.list() if r.meta().get("group") == item.group and r.meta().get("seed") == item.seed
+                r
+                for r in registry.list()
+                if r.meta().get("group") == item.group and r.meta().get("seed") == item.seed
             ]
             remaining = None if time_limit is None else time_limit - (time.monotonic() - start) / 60
             if remaining is not None and remaining <= 0.2:
@@ -139,5 +151,6 @@ def register(app: typer.Typer) -> None:
                 console.print("sweep: time limit reached; run the same command again to continue")
                 return
         groups = sorted({item.group for item in plan})
-        console.print("sweep complete; compare with: fcg runs compare " + " ".join(f"--group {g}" for g in groups))
-
+        console.print(
+            "sweep complete; compare with: fcg runs compare " + " ".join(f"--group {g}" for g in groups)
+        )

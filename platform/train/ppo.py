@@ -48,7 +48,9 @@ class RunningStats(NamedTuple):
 
 
 def stats_init(size: int) -> RunningStats:
-    return RunningStats(jnp.zeros((), jnp.float32), jnp.zeros(size, jnp.float32), jnp.zeros(size, jnp.float32))
+    return RunningStats(
+        jnp.zeros((), jnp.float32), jnp.zeros(size, jnp.float32), jnp.zeros(size, jnp.float32)
+    )
 
 
 def stats_update(stats: RunningStats, batch: jax.Array) -> RunningStats:
@@ -101,7 +103,9 @@ def mlp_apply(layers: list[dict[str, jax.Array]], x: jax.Array, activation: Call
     return x @ layers[-1]["w"] + layers[-1]["b"]
 
 
-def init_params(rng: jax.Array, obs_size: int, critic_obs_size: int, action_size: int, cfg: PPOConfig) -> dict:
+def init_params(
+    rng: jax.Array, obs_size: int, critic_obs_size: int, action_size: int, cfg: PPOConfig
+) -> dict:
     k_actor, k_critic = jax.random.split(rng)
     critic_hidden = cfg.critic_hidden_sizes if cfg.critic_hidden_sizes is not None else cfg.hidden_sizes
     return {
@@ -120,7 +124,9 @@ def gaussian_entropy(log_std: jax.Array) -> jax.Array:
     return (log_std + 0.5 * math.log(2 * math.pi * math.e)).sum(-1)
 
 
-def gaussian_kl(mean_p: jax.Array, log_std_p: jax.Array, mean_q: jax.Array, log_std_q: jax.Array) -> jax.Array:
+def gaussian_kl(
+    mean_p: jax.Array, log_std_p: jax.Array, mean_q: jax.Array, log_std_q: jax.Array
+) -> jax.Array:
     """KL(p || q) of diagonal Gaussians, summed over action dimensions."""
     var_p, var_q = jnp.exp(2 * log_std_p), jnp.exp(2 * log_std_q)
     return (log_std_q - log_std_p + (var_p + (mean_p - mean_q) ** 2) / (2 * var_q) - 0.5).sum(-1)
@@ -145,7 +151,9 @@ def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
     return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.scale_by_adam(eps=1e-8))
 
 
-def init_train_state(rng: jax.Array, obs_size: int, critic_obs_size: int, action_size: int, cfg: PPOConfig) -> TrainState:
+def init_train_state(
+    rng: jax.Array, obs_size: int, critic_obs_size: int, action_size: int, cfg: PPOConfig
+) -> TrainState:
     k_params, k_state = jax.random.split(rng)
     params = init_params(k_params, obs_size, critic_obs_size, action_size, cfg)
     return TrainState(
@@ -219,7 +227,9 @@ def gae(rewards, values, dones, truncated, last_value, gamma: float, lam: float)
     return advantages, advantages + values
 
 
-def ppo_loss(params: dict, batch: Batch, old_log_std, obs_stats, critic_stats, policy: Policy, cfg: PPOConfig):
+def ppo_loss(
+    params: dict, batch: Batch, old_log_std, obs_stats, critic_stats, policy: Policy, cfg: PPOConfig
+):
     """The rl_games PPO loss on one minibatch; returns (loss, dict of its parts).
 
     ``old_log_std`` is the behaviour policy's (state-independent) log-std; the reported KL is
@@ -239,7 +249,12 @@ def ppo_loss(params: dict, batch: Batch, old_log_std, obs_stats, critic_stats, p
     value_loss = sq.mean()
     entropy = gaussian_entropy(log_std)
     bounds = (jnp.maximum(mean - BOUND, 0) ** 2 + jnp.maximum(-BOUND - mean, 0) ** 2).sum(-1).mean()
-    loss = pg_loss + cfg.value_coef * 0.5 * value_loss - cfg.entropy_coef * entropy + cfg.bounds_loss_coef * bounds
+    loss = (
+        pg_loss
+        + cfg.value_coef * 0.5 * value_loss
+        - cfg.entropy_coef * entropy
+        + cfg.bounds_loss_coef * bounds
+    )
     kl = gaussian_kl(
         jax.lax.stop_gradient(mean), jax.lax.stop_gradient(log_std), batch.mean, old_log_std
     ).mean()
@@ -344,9 +359,7 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
             "success": next_state.metrics["success"], "ep_return": jnp.where(done, ep_return, 0.0),
             "ep_length": jnp.where(done, ep_length, 0), "metrics": next_state.metrics,
         }  # fmt: skip
-        new_carry = RolloutCarry(
-            next_state, jnp.where(done, 0.0, ep_return), jnp.where(done, 0, ep_length)
-        )
+        new_carry = RolloutCarry(next_state, jnp.where(done, 0.0, ep_return), jnp.where(done, 0, ep_length))
         return (new_carry, train_state, rng), out
 
     def update(train_state: TrainState, carry: RolloutCarry, progress: jax.Array):
@@ -383,7 +396,9 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
             "action_std": jnp.exp(train_state.params["log_std"]).mean(),
             "value_mean": traj["value"].mean(),
             "instance_episodes": jax.ops.segment_sum(done.reshape(-1), inst, num_instances),
-            "instance_successes": jax.ops.segment_sum((done * traj["success"]).reshape(-1), inst, num_instances),
+            "instance_successes": jax.ops.segment_sum(
+                (done * traj["success"]).reshape(-1), inst, num_instances
+            ),
             "episode_return_sum": traj["ep_return"].sum(),
             "episode_length_sum": traj["ep_length"].sum().astype(jnp.float32),
             "metrics": jax.tree.map(jnp.mean, traj["metrics"]),

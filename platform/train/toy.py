@@ -73,7 +73,11 @@ class ToyReachEnv:
         test = _targets(TEST_PER_CATEGORY * c, radius=0.35, offset=0.5)
         chosen = {"train": [train], "test": [test], "all": [train, test]}[config.env.split]
         self.targets = jnp.concatenate(chosen)
-        counts = {"train": [TRAIN_PER_CATEGORY], "test": [TEST_PER_CATEGORY], "all": [TRAIN_PER_CATEGORY, TEST_PER_CATEGORY]}
+        counts = {
+            "train": [TRAIN_PER_CATEGORY],
+            "test": [TEST_PER_CATEGORY],
+            "all": [TRAIN_PER_CATEGORY, TEST_PER_CATEGORY],
+        }
         names, first = [], {"train": 0, "test": TRAIN_PER_CATEGORY}
         for split, per_category in zip(("train", "test") if config.env.split == "all" else (config.env.split,),
                                        counts[config.env.split], strict=True):  # fmt: skip

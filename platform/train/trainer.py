@@ -100,7 +100,9 @@ class _Window:
             self.metric_sums[key] = self.metric_sums.get(key, 0.0) + float(value)
 
 
-def summarize(window: _Window, stats: dict[str, Any], env, scheduler: CurriculumScheduler) -> dict[str, float]:
+def summarize(
+    window: _Window, stats: dict[str, Any], env, scheduler: CurriculumScheduler
+) -> dict[str, float]:
     """The metrics of one log line: success overall, per category and per instance (episodes that
     ended since the last line), curriculum, reward terms (``reward/<term>``: per-step mean of the
     env's ``metrics[term]``), other env metrics (``env/<key>``), losses of the last update."""
@@ -178,7 +180,10 @@ def train(
     total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
     seed_key = jax.random.PRNGKey(config.seed)
     k_init, k_env = jax.random.split(seed_key)
-    state = ppo.init_train_state(k_init, env.obs_size, env.privileged_obs_size, env.action_size, cfg)
+    # jitted: run op by op, the init would compile dozens of tiny kernels
+    state = jax.jit(
+        lambda k: ppo.init_train_state(k, env.obs_size, env.privileged_obs_size, env.action_size, cfg)
+    )(k_init)
     scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
     update, wall_offset, checkpoint_path = 0, 0.0, None
     if resume:
@@ -194,7 +199,7 @@ def train(
             f"resumed from {checkpoint_path.name}: update {update}/{total_updates}, "
             f"{int(meta['env_steps']):,} env steps, stage {scheduler.stage}"
         )
-    carry = ppo.start_carry(env, k_env, scheduler.stage)
+    carry = jax.jit(lambda k: ppo.start_carry(env, k, scheduler.stage))(k_env)
     update_fn = jax.jit(ppo.make_update(env, cfg, config.env.privileged_critic))
 
     def save(reason: str) -> Path:
@@ -242,13 +247,17 @@ def train(
                 if update % config.logging.log_every_updates == 0 or last:
                     now = time.monotonic()
                     metrics = summarize(window, stats, env, scheduler)
-                    metrics["perf/steps_per_s"] = (update - last_log_update) * steps_per_update / (now - last_log_time)
+                    metrics["perf/steps_per_s"] = (
+                        (update - last_log_update) * steps_per_update / (now - last_log_time)
+                    )
                     writer.log(env_steps, metrics, wall)
                     last_metrics = metrics
                     window = _Window(env.num_instances)
                     last_log_time, last_log_update = now, update
                     categories = " ".join(
-                        f"{k.split('/')[-1]} {100 * v:.0f}%" for k, v in metrics.items() if k.startswith("train/success/")
+                        f"{k.split('/')[-1]} {100 * v:.0f}%"
+                        for k, v in metrics.items()
+                        if k.startswith("train/success/")
                     )
                     progress.update(
                         task, completed=update,
@@ -258,9 +267,9 @@ def train(
                     )  # fmt: skip
                 else:
                     progress.update(task, completed=update)
-                out_of_budget = (stop_after_updates is not None and updates_this_process >= stop_after_updates) or (
-                    time_limit_s is not None and time.monotonic() - t_start >= time_limit_s
-                )
+                out_of_budget = (
+                    stop_after_updates is not None and updates_this_process >= stop_after_updates
+                ) or (time_limit_s is not None and time.monotonic() - t_start >= time_limit_s)
                 due = time.monotonic() - last_checkpoint_time >= 60 * config.logging.checkpoint_every_min
                 if last or out_of_budget or due:
                     checkpoint_path = save("end" if last else "budget" if out_of_budget else "periodic")

@@ -1,0 +1,11 @@
+import pytest
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _shared_jax_cache(tmp_path_factory):
+    """One persistent XLA cache for the session (FCG_HOME/jax-cache): tests that compile the same
+    update (same toy env and network) load it instead of compiling again."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("FCG_HOME", str(tmp_path_factory.mktemp("fcg-home")))
+    yield
+    mp.undo()

@@ -1,0 +1,85 @@
+"""Confidence intervals against hand-computed values, the results table, the protocol's bookkeeping."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from fcg.config import load_config
+from fcg.evaluate.protocol import run_attempts
+from fcg.evaluate.stats import summarize_rate, wald_interval, wald_reliable, wilson_interval
+from fcg.evaluate.table import markdown, split_results
+from fcg.train.toy import ToyReachEnv
+
+
+@pytest.mark.parametrize(
+    "successes, n, rate, half",
+    [  # the paper's Table (explicit): its numbers are the normal approximation's
+        (960, 1000, 96.0, 1.2),  # drills, train: 1.96 * sqrt(0.96 * 0.04 / 1000) = 1.215 %
+        (283, 300, 94.3, 2.6),  # drills, test
+        (2931, 3000, 97.7, 0.5),  # all, train
+    ],
+)
+def test_wald_reproduces_the_papers_intervals(successes, n, rate, half):
+    p, h = wald_interval(successes, n)
+    assert round(100 * p, 1) == rate and round(100 * h, 1) == half
+
+
+def test_wald_hand_value():
+    p, h = wald_interval(50, 100)
+    assert p == 0.5 and h == pytest.approx(1.959964 * 0.05, rel=1e-6)
+
+
+def test_wilson_hand_values():
+    # 5/10: centre (0.5 + z^2/20) / (1 + z^2/10) = 0.5, half = z sqrt(0.025 + z^2/400) / (1 + z^2/10)
+    low, high = wilson_interval(5, 10)
+    assert low == pytest.approx(0.236593, abs=1e-5) and high == pytest.approx(0.763407, abs=1e-5)
+    # 0/10: [0, z^2 / (n + z^2)] = [0, 3.841459 / 13.841459]
+    low, high = wilson_interval(0, 10)
+    assert low == 0.0 and high == pytest.approx(0.277535, abs=1e-5)
+    low, high = wilson_interval(10, 10)
+    assert high == pytest.approx(1.0) and low == pytest.approx(1 - 0.277535, abs=1e-5)
+
+
+def test_interval_input_checks_and_reliability():
+    with pytest.raises(ValueError):
+        wald_interval(3, 2)
+    with pytest.raises(ValueError):
+        wilson_interval(0, 0)
+    assert not wald_reliable(98, 100) and wald_reliable(95, 100)
+    cell = summarize_rate(7, 10)
+    assert cell["n"] == 10 and cell["wilson_low"] < cell["rate"] < cell["wilson_high"]
+
+
+def _results():
+    names = ["drill_00", "spray_bottle_00", "mug_00", "drill_01", "spray_bottle_01", "mug_01"]
+    cats = ["drill", "spray_bottle", "mug"]
+    index = np.arange(6) % 3
+    train = split_results([500] * 6, [480, 490, 497, 480, 487, 496], 2950, names, index, cats)
+    test = split_results([300, 300, 300], [283, 277, 287], 880, ["drill_02", "spray_bottle_02", "mug_02"],
+                         np.arange(3), cats)  # fmt: skip
+    return {"run": "r1", "checkpoint": "ckpt-000000000100.npz", "env_steps": 100, "representation": "explicit",
+            "attempts_per_object": 100, "episode_steps": 300, "confidence": 0.95,
+            "splits": {"train": train, "test": test}}  # fmt: skip
+
+
+def test_table_has_the_papers_layout():
+    text = markdown(_results())
+    lines = text.splitlines()
+    header = lines.index("| Explicit | train | test |")
+    rows = lines[header + 2 : header + 6]
+    assert [r.split("|")[1].strip() for r in rows] == ["drills", "spray bottles", "mugs", "all"]
+    assert rows[0] == "| drills | 96.0 ± 1.2 | 94.3 ± 2.6 |"  # 960/1000 and 283/300, as in the paper
+    assert "99.3 ± 0.5" in rows[2]  # mugs train 993/1000
+    assert all(len(r.split("|")) == 5 for r in rows)
+    assert "Wilson" in text and "| drill_02 |" in text
+
+
+def test_protocol_gives_every_object_exactly_n_attempts():
+    config = load_config("toy", ["env.split=train"])
+    env = ToyReachEnv(config, num_envs=12, mode="eval")  # 6 objects, 2 slots each per batch
+    act = lambda obs, key: jnp.zeros((obs.shape[0], 11))  # noqa: E731 - stands still: never succeeds
+    out = run_attempts(env, act, jax.random.PRNGKey(0), attempts=5, stage=1, steps=10)  # 3 batches, 1 surplus
+    n, s = out.counts(env.num_instances)
+    assert n.tolist() == [5] * 6 and s.tolist() == [0] * 6
+    assert np.all(out.steps == 10)  # nobody ended early
