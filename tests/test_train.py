@@ -119,7 +119,7 @@ def test_sweep_plans_the_papers_ablations():
     no_man = next(p for p in plan if p.variant == "no-r_man" and p.seed == 1)
     config = load_config("toy", no_man.overrides)
     assert config.reward.disabled == ["r_man"] and config.seed == 1
-    off = next(p for p in plan_sweep("curriculum", "toy", [], seeds=1) if p.variant == "curriculum-off")
+    off = next(p for p in plan_sweep("curriculum", "toy", [], seeds=1) if p.variant == "off")
     assert load_config("toy", off.overrides).curriculum.enabled is False
 
 

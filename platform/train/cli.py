@@ -89,6 +89,9 @@ def register(app: typer.Typer) -> None:
         if dry_run:
             console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
             return
+        from fcg.train.trainer import env_factory
+
+        env_factory(config)  # a missing env is an error before a run folder exists
         run = Registry(root or config.logging.runs_root).create(
             config, name=name, tags=_tags(tags), group=group
         )
@@ -117,6 +120,9 @@ def register(app: typer.Typer) -> None:
 
         start = time.monotonic()
         plan = plan_sweep(name, preset, list(overrides), seeds, seed, prefix)
+        from fcg.train.trainer import env_factory
+
+        env_factory(load_config(preset, list(overrides)))
         runs_root = root or load_config(preset, list(overrides)).logging.runs_root
         registry = Registry(runs_root)
         for item in plan:

@@ -17,8 +17,8 @@ from fcg.errors import ConfigError
 
 SWEEPS: dict[str, dict[str, list[str]]] = {
     "curriculum": {
-        "curriculum-on": [],
-        "curriculum-off": ["curriculum.enabled=false"],
+        "on": [],
+        "off": ["curriculum.enabled=false"],
     },
     "reward": {
         "full": [],

@@ -29,17 +29,16 @@ from fcg.train.checkpoint import load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
 
 
-def make_env(config: Config, mode: str = "train", num_envs: int | None = None):
-    """The env ``config.env.kind`` names, batched over ``num_envs`` (default: the mode's setting).
+def env_factory(config: Config):
+    """The constructor of the env ``config.env.kind`` names; FcgError if it is not available.
 
-    The MJX env is built by ``fcg.env.make_env(config, num_envs=..., mode=...)``; ``mode='eval'``
-    asks for the evaluation protocol's behaviour (docs/training.md).
+    The MJX env is ``fcg.env.make_env(config, num_envs=..., mode=...)``; ``mode='eval'`` asks for
+    the evaluation protocol's behaviour (docs/training.md).
     """
-    n = num_envs or (config.ppo.num_envs if mode == "train" else config.eval.num_envs)
     if config.env.kind == "toy":
         from fcg.train.toy import ToyReachEnv
 
-        return ToyReachEnv(config, n, mode=mode)
+        return lambda config, num_envs, mode: ToyReachEnv(config, num_envs, mode=mode)
     try:
         from fcg.env import make_env as make_mjx_env
     except ImportError:
@@ -47,7 +46,13 @@ def make_env(config: Config, mode: str = "train", num_envs: int | None = None):
             "env.kind=mjx: the MJX env (fcg.env.make_env) is not in this checkout; "
             "train the trainer's test task with --preset toy or --set env.kind=toy"
         ) from None
-    return make_mjx_env(config, num_envs=n, mode=mode)
+    return make_mjx_env
+
+
+def make_env(config: Config, mode: str = "train", num_envs: int | None = None):
+    """The configured env batched over ``num_envs`` (default: ppo.num_envs or eval.num_envs)."""
+    n = num_envs or (config.ppo.num_envs if mode == "train" else config.eval.num_envs)
+    return env_factory(config)(config, num_envs=n, mode=mode)
 
 
 def enable_compilation_cache(runs_root: str | Path) -> Path:
