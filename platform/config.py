@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -58,7 +59,9 @@ class SdfConfig(Section):
 class DatasetConfig(Section):
     name: str = "builtin"
     root: str | None = Field(None, description="dataset folder; default $FCG_HOME/datasets/<name>")
-    categories: list[Literal["drill", "spray_bottle", "mug"]] = Field(default_factory=lambda: list(CATEGORIES))
+    categories: list[Literal["drill", "spray_bottle", "mug"]] = Field(
+        default_factory=lambda: list(CATEGORIES)
+    )
     instances_per_category: int = Field(13, ge=1, le=1000)
     train_per_category: int = Field(10, ge=1, le=1000)
     seed: int = 0
@@ -359,12 +362,18 @@ def _parse_yaml(text: str, source: str) -> dict[str, Any]:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {exc}") from None
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise ConfigError(f"{source}: not valid YAML{where}: {problem}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
     return data
+
+
+_NUMBER_RE = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -379,6 +388,8 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = yaml.safe_load(raw) if raw.strip() else ""
     except yaml.YAMLError:
         value = raw
+    if isinstance(value, str) and _NUMBER_RE.fullmatch(value.strip()):
+        value = float(value)  # YAML 1.1 reads '1e-3' as a string; a number is meant
     return key.split("."), value
 
 
@@ -396,7 +407,12 @@ def _set_dotted(data: dict[str, Any], path: list[str], value: Any, model: type[B
             return
         annotation = fields[part].annotation if fields is not None else None
         sub_model = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
-        if sub_model is None and fields is not None and annotation not in (dict,) and not _is_dict(annotation):
+        if (
+            sub_model is None
+            and fields is not None
+            and annotation not in (dict,)
+            and not _is_dict(annotation)
+        ):
             raise ConfigError(f"key '{dotted}' is a value, not a section: cannot set '{'.'.join(path)}'")
         child = node.get(part)
         if child is None:
@@ -453,6 +469,15 @@ def _describe_validation_error(exc: ValidationError, data: dict[str, Any], sourc
     return f"{source}: " + "; ".join(lines)
 
 
+def _read_text(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a text file (not UTF-8)") from None
+
+
 def load_config(
     preset: str = "smoke", overrides: list[str] | tuple[str, ...] = (), config_file: str | Path | None = None
 ) -> Config:
@@ -462,10 +487,7 @@ def load_config(
     source = f"preset {preset}"
     if config_file is not None:
         path = Path(config_file)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+        text = _read_text(path)
         data = _merge(data, _parse_yaml(text, str(path)))
         source = str(path)
     _validate(data, source)  # report preset/file errors before blaming the overrides
@@ -480,10 +502,7 @@ def load_config(
 def load_config_file(path: str | Path) -> Config:
     """A resolved ``config.yaml`` (as written into a run directory)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    text = _read_text(path)
     return _validate(_parse_yaml(text, str(path)), str(path))
 
 

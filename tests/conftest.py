@@ -1,4 +1,11 @@
+"""Shared test fixtures. Tests write only under tmp_path; JAX runs on the CPU."""
+
+import os
+
 import pytest
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("MPLBACKEND", "Agg")
 
 
 @pytest.fixture(autouse=True, scope="session")
