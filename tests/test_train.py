@@ -72,6 +72,13 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     assert len(list_checkpoints(split.checkpoints)) <= config.logging.keep_checkpoints
 
 
+def _fcg(*args):
+    """Run the CLI in-process; it exits (typer standalone mode), with 0 on success."""
+    with pytest.raises(SystemExit) as exc:
+        main(list(args))
+    assert exc.value.code == 0
+
+
 def test_cli_time_limit_resume_and_eval(tmp_path):
     root = str(tmp_path)
     base = [
@@ -84,14 +91,14 @@ def test_cli_time_limit_resume_and_eval(tmp_path):
         "--set",
         "logging.tensorboard=false",
     ]
-    main(["train", *base, "--name", "cli", "--time-limit", "0.00001"])  # stops after its first update
+    _fcg("train", *base, "--name", "cli", "--time-limit", "0.00001")  # stops after its first update
     run = Registry(root).get("cli")
     meta = run.meta()
     assert meta["status"] == "interrupted" and meta["updates"] == 1
-    main(["train", "--resume", "cli", "--root", root])
+    _fcg("train", "--resume", "cli", "--root", root)
     meta = run.meta()
     assert meta["status"] == "finished" and meta["updates"] == 6 and meta["env_steps"] == 6144
-    main(["eval", "cli", "--root", root, "--attempts", "3"])
+    _fcg("eval", "cli", "--root", root, "--attempts", "3")
     results = json.loads((run.eval_dir / "results.json").read_text())
     assert set(results["splits"]) == {"train", "test"}
     assert results["splits"]["train"]["categories"]["all"]["n"] == 3 * 6  # 6 train objects
