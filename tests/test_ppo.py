@@ -102,12 +102,12 @@ def test_jitted_update_lowers_the_ppo_loss_on_a_fixed_batch():
     mean = policy.actor_mean(state.params, state.obs_stats, batch.obs)
     batch = batch._replace(
         mean=mean, log_prob=ppo.gaussian_log_prob(mean, state.params["log_std"], batch.action),
-        value=policy.value(state.params, state.critic_stats, batch.critic_obs),
+        value=policy.value(state.params, state.critic_stats, state.value_stats, batch.critic_obs),
     )  # fmt: skip
     old_log_std = state.params["log_std"]
 
     def loss(params):
-        return ppo.ppo_loss(params, batch, old_log_std, state.obs_stats, state.critic_stats, policy, cfg)
+        return ppo.ppo_loss(params, batch, old_log_std, state, policy, cfg)
 
     before, parts_before = loss(state.params)
     new_state, parts = jax.jit(lambda s, b: ppo.sgd_epochs(s, b, policy, cfg, jnp.float32(0)))(state, batch)
@@ -120,3 +120,23 @@ def test_jitted_update_lowers_the_ppo_loss_on_a_fixed_batch():
     assert float(parts["loss/kl"]) > 0
     # the optimiser state moved and Adam's count is epochs x minibatches
     assert int(jax.tree.leaves(new_state.opt_state)[0]) == cfg.update_epochs * cfg.num_minibatches
+
+
+def test_value_loss_works_in_standardised_units():
+    """With normalize_values the critic regresses (R - mean) / std of the return statistics, and the
+    value clip acts in those units (rl_games' normalize_value)."""
+    cfg = PPOConfig(num_envs=8, rollout_steps=4, num_minibatches=2, hidden_sizes=[8], value_clip=False)
+    state = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, cfg)
+    returns = jnp.array([[0.0], [20.0]])  # mean 10, std 10
+    state = state._replace(value_stats=ppo.stats_update(state.value_stats, returns))
+    batch = _fixed_batch(cfg, n=16)
+    batch = batch._replace(target=30.0 + batch.target)
+    policy = ppo.make_policy(cfg)
+    _, parts = ppo.ppo_loss(state.params, batch, state.params["log_std"], state, policy, cfg)
+    out = policy.value_output(state.params, state.critic_stats, batch.critic_obs)
+    std = float(np.sqrt(100.0 + 1e-5))
+    expected = np.mean((np.asarray(out) - (np.asarray(batch.target) - 10.0) / std) ** 2)
+    assert float(parts["loss/value"]) == pytest.approx(expected, rel=1e-5)
+    # and the value in return units undoes the standardisation
+    value = policy.value(state.params, state.critic_stats, state.value_stats, batch.critic_obs)
+    np.testing.assert_allclose(value, np.asarray(out) * std + 10.0, rtol=1e-5)

@@ -66,17 +66,31 @@ def stats_update(stats: RunningStats, batch: jax.Array) -> RunningStats:
 
 
 def stats_std(stats: RunningStats) -> jax.Array:
-    """Population standard deviation, at least 1e-4 (a constant input must not blow up)."""
+    """sqrt(population variance + 1e-5), rl_games' RunningMeanStd epsilon (a constant input must
+    not blow up)."""
     var = stats.m2 / jnp.maximum(stats.count, 1.0)
-    return jnp.sqrt(jnp.maximum(var, 1e-8))
+    return jnp.sqrt(var + 1e-5)
+
+
+def _moments(stats: RunningStats) -> tuple[jax.Array, jax.Array]:
+    """(mean, std), or (0, 1) before any data was seen."""
+    seen = stats.count > 0
+    return jnp.where(seen, stats.mean, 0.0), jnp.where(seen, stats_std(stats), 1.0)
+
+
+def standardize(stats: RunningStats, x: jax.Array) -> jax.Array:
+    mean, std = _moments(stats)
+    return (x - mean) / std
+
+
+def destandardize(stats: RunningStats, x: jax.Array) -> jax.Array:
+    mean, std = _moments(stats)
+    return x * std + mean
 
 
 def normalize(stats: RunningStats, x: jax.Array, clip: float) -> jax.Array:
     """``(x - mean) / std`` clipped to +-clip; the identity before any data was seen."""
-    seen = stats.count > 0
-    mean = jnp.where(seen, stats.mean, 0.0)
-    std = jnp.where(seen, stats_std(stats), 1.0)
-    return jnp.clip((x - mean) / std, -clip, clip)
+    return jnp.clip(standardize(stats, x), -clip, clip)
 
 
 # --------------------------------------------------------------------------- networks
@@ -142,6 +156,7 @@ class TrainState(NamedTuple):
     opt_state: Any
     obs_stats: RunningStats
     critic_stats: RunningStats
+    value_stats: RunningStats  # of the value targets (returns), when ppo.normalize_values
     lr: jax.Array
     rng: jax.Array
 
@@ -161,15 +176,22 @@ def init_train_state(
         opt_state=make_optimizer(cfg).init(params),
         obs_stats=stats_init(obs_size),
         critic_stats=stats_init(critic_obs_size),
+        value_stats=stats_init(1),
         lr=jnp.asarray(cfg.learning_rate, jnp.float32),
         rng=k_state,
     )
 
 
 class Policy(NamedTuple):
-    """Pure functions of (params, stats, obs) the trainer and the evaluation share."""
+    """Pure functions the trainer and the evaluation share.
+
+    ``actor_mean(params, obs_stats, obs)``; ``value_output(params, critic_stats, critic_obs)`` is
+    the critic's raw output (in standardised units when ``normalize_values``);
+    ``value(params, critic_stats, value_stats, critic_obs)`` the value in return units.
+    """
 
     actor_mean: Callable
+    value_output: Callable
     value: Callable
 
 
@@ -182,10 +204,14 @@ def make_policy(cfg: PPOConfig) -> Policy:
     def actor_mean(params: dict, obs_stats: RunningStats, obs: jax.Array) -> jax.Array:
         return mlp_apply(params["actor"], prep(obs_stats, obs), act)
 
-    def value(params: dict, critic_stats: RunningStats, critic_obs: jax.Array) -> jax.Array:
+    def value_output(params: dict, critic_stats: RunningStats, critic_obs: jax.Array) -> jax.Array:
         return mlp_apply(params["critic"], prep(critic_stats, critic_obs), act)[..., 0]
 
-    return Policy(actor_mean, value)
+    def value(params: dict, critic_stats: RunningStats, value_stats: RunningStats, critic_obs: jax.Array):
+        out = value_output(params, critic_stats, critic_obs)
+        return destandardize(value_stats, out[..., None])[..., 0] if cfg.normalize_values else out
+
+    return Policy(actor_mean, value_output, value)
 
 
 # --------------------------------------------------------------------------- rollout data and losses
@@ -227,25 +253,31 @@ def gae(rewards, values, dones, truncated, last_value, gamma: float, lam: float)
     return advantages, advantages + values
 
 
-def ppo_loss(
-    params: dict, batch: Batch, old_log_std, obs_stats, critic_stats, policy: Policy, cfg: PPOConfig
-):
+def ppo_loss(params: dict, batch: Batch, old_log_std, state: TrainState, policy: Policy, cfg: PPOConfig):
     """The rl_games PPO loss on one minibatch; returns (loss, dict of its parts).
 
     ``old_log_std`` is the behaviour policy's (state-independent) log-std; the reported KL is
-    KL(new || old) as rl_games computes it, used by the adaptive learning rate.
+    KL(new || old) as rl_games computes it, used by the adaptive learning rate. ``state`` gives
+    the normalisers the rollout used. With ``normalize_values`` the value loss and its clipping
+    work in standardised units (rl_games' ``normalize_value``), so ``clip_eps`` means the same at
+    any reward scale.
     """
-    mean = policy.actor_mean(params, obs_stats, batch.obs)
+    mean = policy.actor_mean(params, state.obs_stats, batch.obs)
     log_std = params["log_std"]
     log_prob = gaussian_log_prob(mean, log_std, batch.action)
     ratio = jnp.exp(log_prob - batch.log_prob)
     adv = batch.advantage
     pg_loss = jnp.maximum(-adv * ratio, -adv * jnp.clip(ratio, 1 - cfg.clip_eps, 1 + cfg.clip_eps)).mean()
-    value = policy.value(params, critic_stats, batch.critic_obs)
-    sq = (value - batch.target) ** 2
+    value = policy.value_output(params, state.critic_stats, batch.critic_obs)
+    if cfg.normalize_values:
+        unit = lambda x: standardize(state.value_stats, x[..., None])[..., 0]  # noqa: E731
+        target, old_value = unit(batch.target), unit(batch.value)
+    else:
+        target, old_value = batch.target, batch.value
+    sq = (value - target) ** 2
     if cfg.value_clip:
-        clipped = batch.value + jnp.clip(value - batch.value, -cfg.clip_eps, cfg.clip_eps)
-        sq = jnp.maximum(sq, (clipped - batch.target) ** 2)
+        clipped = old_value + jnp.clip(value - old_value, -cfg.clip_eps, cfg.clip_eps)
+        sq = jnp.maximum(sq, (clipped - target) ** 2)
     value_loss = sq.mean()
     entropy = gaussian_entropy(log_std)
     bounds = (jnp.maximum(mean - BOUND, 0) ** 2 + jnp.maximum(-BOUND - mean, 0) ** 2).sum(-1).mean()
@@ -287,9 +319,7 @@ def sgd_epochs(state: TrainState, batch: Batch, policy: Policy, cfg: PPOConfig, 
 
     def minibatch_step(carry, minibatch):
         params, opt_state, lr = carry
-        (_, parts), grads = grad_fn(
-            params, minibatch, old_log_std, state.obs_stats, state.critic_stats, policy, cfg
-        )
+        (_, parts), grads = grad_fn(params, minibatch, old_log_std, state, policy, cfg)
         parts["loss/grad_norm"] = optax.tree.norm(grads)
         updates, opt_state = optimizer.update(grads, opt_state, params)
         params = jax.tree.map(lambda p, u: p - lr * u, params, updates)
@@ -347,7 +377,9 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
         log_std = train_state.params["log_std"]
         action = mean + jnp.exp(log_std) * jax.random.normal(k_act, mean.shape)
         log_prob = gaussian_log_prob(mean, log_std, action)
-        value = policy.value(train_state.params, train_state.critic_stats, critic_obs)
+        value = policy.value(
+            train_state.params, train_state.critic_stats, train_state.value_stats, critic_obs
+        )
         next_state = env.step(state, jnp.clip(action, -1.0, 1.0))
         done = next_state.done
         ep_return = carry.episode_return + next_state.reward
@@ -369,7 +401,10 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
             env_step, (carry, train_state, k_roll), None, length=cfg.rollout_steps
         )
         last_value = policy.value(
-            train_state.params, train_state.critic_stats, critic_input(carry.env_state, privileged_critic)
+            train_state.params,
+            train_state.critic_stats,
+            train_state.value_stats,
+            critic_input(carry.env_state, privileged_critic),
         )
         adv, target = gae(
             traj["reward"], traj["value"], traj["done"], traj["truncated"].astype(jnp.float32),
@@ -387,6 +422,10 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
             train_state = train_state._replace(
                 obs_stats=stats_update(train_state.obs_stats, batch.obs),
                 critic_stats=stats_update(train_state.critic_stats, batch.critic_obs),
+            )
+        if cfg.normalize_values:
+            train_state = train_state._replace(
+                value_stats=stats_update(train_state.value_stats, batch.target[:, None])
             )
         done = traj["done"].astype(jnp.float32)
         inst = traj["instance"].reshape(-1)
