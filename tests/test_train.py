@@ -1,6 +1,7 @@
 """The trainer end to end on the toy task: it learns, and a split run ends where an unsplit one does."""
 
 import json
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -79,8 +80,8 @@ def _fcg(*args):
     assert exc.value.code == 0
 
 
-def test_cli_time_limit_resume_and_eval(tmp_path):
-    root = str(tmp_path)
+def test_cli_time_limit_resume_of_a_copied_folder_and_eval(tmp_path):
+    root = str(tmp_path / "here")
     base = [
         "--preset",
         "toy",
@@ -95,15 +96,20 @@ def test_cli_time_limit_resume_and_eval(tmp_path):
     run = Registry(root).get("cli")
     meta = run.meta()
     assert meta["status"] == "interrupted" and meta["updates"] == 1
-    _fcg("train", "--resume", "cli", "--root", root)
-    meta = run.meta()
+    # continue it "on another machine": a copy of the folder, resumed by its path
+    copy = tmp_path / "elsewhere" / run.id
+    shutil.copytree(run.path, copy)
+    _fcg("train", "--resume", str(copy))
+    meta = json.loads((copy / "meta.json").read_text())
     assert meta["status"] == "finished" and meta["updates"] == 6 and meta["env_steps"] == 6144
-    _fcg("eval", "cli", "--root", root, "--attempts", "3")
-    results = json.loads((run.eval_dir / "results.json").read_text())
+    checkpoint = list_checkpoints(copy / "checkpoints")[-1]
+    _fcg("eval", str(checkpoint), "--attempts", "3")
+    results = json.loads((copy / "eval" / "results.json").read_text())
+    assert results["checkpoint"] == checkpoint.name and results["env_steps"] == 6144
     assert set(results["splits"]) == {"train", "test"}
     assert results["splits"]["train"]["categories"]["all"]["n"] == 3 * 6  # 6 train objects
     assert results["splits"]["test"]["categories"]["all"]["n"] == 3 * 3  # 3 unseen objects
-    assert (run.eval_dir / "results.md").read_text().startswith("# Evaluation of run")
+    assert (copy / "eval" / "results.md").read_text().startswith("# Evaluation of run")
 
 
 def test_resume_rejects_overrides(tmp_path):
@@ -136,7 +142,7 @@ def test_stage_reaches_the_env(tmp_path):
 
     config = _config(tmp_path)
     env = make_env(config)
-    carry = ppo.set_stage(ppo.start_carry(env, jax.random.PRNGKey(0), 0), 1)
+    carry = jax.jit(lambda k: ppo.set_stage(ppo.start_carry(env, k, 0), 1))(jax.random.PRNGKey(0))
     assert np.all(np.asarray(carry.env_state.info["stage"]) == 1)
-    state = env.step(carry.env_state, jnp.zeros((env.num_envs, env.action_size)))
+    state = jax.jit(env.step)(carry.env_state, jnp.zeros((env.num_envs, env.action_size)))
     assert np.all(np.asarray(state.info["stage"]) == 1)

@@ -5,6 +5,8 @@ dataset:
   train_per_category: 2
   sdf:
     resolution: 32
+curriculum:
+  window_episodes: 50  # per instance: few envs on a CPU, judge the stage on recent episodes
 ppo:
   num_envs: 64
   rollout_steps: 16
