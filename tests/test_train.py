@@ -50,7 +50,8 @@ def _steps(run):
 
 def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     """Tolerance: same update count, env steps and curriculum stage exactly; the final logged
-    training success within 0.1 of each other (resumes re-reset the envs, so episodes differ)."""
+    training success within 0.1 and episode length within 30 % of each other (resumes re-reset
+    the envs, so the episodes differ)."""
     config = _config(tmp_path, "ppo.total_env_steps=30720")  # 30 updates of 64 x 16
     registry = Registry(tmp_path)
     whole = registry.create(config, name="whole")
@@ -64,6 +65,8 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     b = parts[-1]
     assert (b.updates, b.env_steps, b.stage) == (a.updates, a.env_steps, a.stage) == (30, 30720, 1)
     assert abs(b.last_metrics["train/success"] - a.last_metrics["train/success"]) <= 0.1
+    length_a, length_b = a.last_metrics["train/episode_length"], b.last_metrics["train/episode_length"]
+    assert abs(length_b - length_a) <= 0.3 * length_a, (length_a, length_b)
     # the metrics file reads as one run: increasing steps, no record repeated, same last step
     steps = _steps(split)
     assert steps == sorted(set(steps)) and steps[-1] == _steps(whole)[-1] == 30720
