@@ -249,12 +249,15 @@ def train(
                     )
                     carry = ppo.set_stage(carry, scheduler.stage)
                 last = update == total_updates
+                if updates_this_process == 1:  # the first update compiled: keep it out of steps/s
+                    last_log_time, last_log_update = time.monotonic(), update
                 if update % config.logging.log_every_updates == 0 or last:
                     now = time.monotonic()
                     metrics = summarize(window, stats, env, scheduler)
-                    metrics["perf/steps_per_s"] = (
-                        (update - last_log_update) * steps_per_update / (now - last_log_time)
-                    )
+                    if update > last_log_update:
+                        metrics["perf/steps_per_s"] = (
+                            (update - last_log_update) * steps_per_update / (now - last_log_time)
+                        )
                     writer.log(env_steps, metrics, wall)
                     last_metrics = metrics
                     window = _Window(env.num_instances)
@@ -266,7 +269,7 @@ def train(
                     )
                     progress.update(
                         task, completed=update,
-                        info=f"{env_steps:,} steps | {metrics['perf/steps_per_s']:,.0f} steps/s | "
+                        info=f"{env_steps:,} steps | {metrics.get('perf/steps_per_s', 0):,.0f} steps/s | "
                         f"stage {scheduler.stage} | success {100 * metrics.get('train/success', 0):.0f}% "
                         f"({categories})",
                     )  # fmt: skip
