@@ -70,6 +70,11 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     # the metrics file reads as one run: increasing steps, no record repeated, same last step
     steps = _steps(split)
     assert steps == sorted(set(steps)) and steps[-1] == _steps(whole)[-1] == 30720
+    # the logged names other tools rely on: per category, per instance, per reward term
+    last = [r for r in whole.metrics() if "train/success" in r][-1]
+    for key in ("train/success/drill", "train/success/mug", "train/success_instance/spray_bottle_01",
+                "reward/r_hp", "reward/r_T", "curriculum/stage", "loss/kl", "train/lr", "perf/steps_per_s"):  # fmt: skip
+        assert key in last, key
     # the curriculum advanced exactly once in the split run's record too
     events = [r for r in split.metrics() if r.get("event") == "curriculum_advance"]
     assert len(events) == 1
