@@ -279,7 +279,9 @@ class PPOConfig(Section):
     init_log_std: float = Field(0.0, le=2)
     normalize_observations: bool = True
     clip_observations: float = Field(5.0, gt=0, description="normalised observations are clipped to +-this")
-    normalize_values: bool = Field(True, description="critic learns standardised returns (rl_games normalize_value)")
+    normalize_values: bool = Field(
+        True, description="critic learns standardised returns (rl_games normalize_value)"
+    )
 
     @model_validator(mode="after")
     def _batch_divides(self) -> PPOConfig:
