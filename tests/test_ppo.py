@@ -29,12 +29,13 @@ def test_normalize_is_identity_before_data_and_clips():
     np.testing.assert_allclose(ppo.normalize(stats, jnp.array([[2.0, 0.0]]), 5.0), [[1.0, -1.0]], rtol=1e-5)
 
 
-def _gae_reference(rewards, values, dones, truncated, last_value, gamma, lam):
+def _gae_reference(rewards, values, dones, truncated, last_value, gamma, lam, bootstrap=None):
+    bootstrap = values if bootstrap is None else bootstrap
     T = len(rewards)
     adv = np.zeros_like(values)
     next_adv, next_value = np.zeros_like(last_value), last_value
     for t in reversed(range(T)):
-        r = rewards[t] + gamma * values[t] * truncated[t]
+        r = rewards[t] + gamma * bootstrap[t] * truncated[t]
         nd = 1.0 - dones[t]
         delta = r + gamma * next_value * nd - values[t]
         next_adv = delta + gamma * lam * nd * next_adv
@@ -62,6 +63,15 @@ def test_gae_matches_loop_reference_with_truncation():
     assert float(adv[2, 0]) == pytest.approx(rewards[2, 0] - values[2, 0], abs=1e-5)
     # the truncated step t=4 of env 1 gets gamma * V(s_4) added and does not look past the reset
     assert float(adv[4, 1]) == pytest.approx(rewards[4, 1] + 0.95 * values[4, 1] - values[4, 1], abs=1e-5)
+    # with the value of the episode's final observation (the env's final_obs) it bootstraps from that
+    final = rng.normal(size=(T, N))
+    adv, _ = ppo.gae(
+        *(jnp.asarray(x, jnp.float32) for x in (rewards, values, dones, truncated, last)), 0.95, 0.9,
+        bootstrap=jnp.asarray(final, jnp.float32),
+    )  # fmt: skip
+    ref_adv, _ = _gae_reference(rewards, values, dones, truncated, last, 0.95, 0.9, bootstrap=final)
+    np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-5)
+    assert float(adv[4, 1]) == pytest.approx(rewards[4, 1] + 0.95 * final[4, 1] - values[4, 1], abs=1e-5)
 
 
 def test_gaussian_kl_and_log_prob_hand_values():

@@ -5,9 +5,9 @@ algorithmic details follow rl_games, which the paper used through Mosbach et al.
 
 - diagonal Gaussian policy with a state-independent log-std, a separate critic (which may see
   the env's ``privileged_obs``), actions clipped to [-1, 1] only when sent to the env;
-- GAE with the rl_games ``value_bootstrap`` for time-outs: a truncated step's reward gets
-  ``gamma * V(s_t)`` added (the env auto-resets, so the value of the truncated episode's last
-  state is approximated by the value of the state the last action was taken in);
+- GAE with time-out bootstrapping: a truncated step's reward gets ``gamma * V(final state)``
+  added, from the env's ``info['final_privileged_obs']`` / ``final_obs`` (the observation before
+  the auto-reset); without those keys, rl_games' ``value_bootstrap`` approximation V(s_t);
 - clipped surrogate, clipped value loss ``value_coef * 0.5 * max(sq, sq_clipped)``, entropy bonus,
   bounds loss on action means beyond +-1.1, advantages normalised over the whole batch;
 - Adam (eps 1e-8) after global-norm gradient clipping; the adaptive schedule changes the
@@ -230,14 +230,17 @@ class Batch(NamedTuple):
     target: jax.Array
 
 
-def gae(rewards, values, dones, truncated, last_value, gamma: float, lam: float):
+def gae(rewards, values, dones, truncated, last_value, gamma: float, lam: float, bootstrap=None):
     """Advantages and value targets over a ``[T, N]`` rollout.
 
-    ``dones`` ends an episode (terminal or truncated); a truncated step's reward is bootstrapped
-    with ``gamma * values`` (rl_games' value_bootstrap), so cutting an episode at the time limit
-    does not look like reaching a terminal state.
+    ``dones`` ends an episode (terminal or truncated); a truncated step's reward gets
+    ``gamma * bootstrap`` added, so cutting an episode at the time limit does not look like
+    reaching a terminal state. ``bootstrap`` is the value of the truncated episode's last state
+    (from the env's ``final_*obs``); without it, ``values`` (the state the last action was taken
+    in), as rl_games' value_bootstrap does.
     """
-    rewards = rewards + gamma * values * truncated
+    bootstrap = values if bootstrap is None else bootstrap
+    rewards = rewards + gamma * bootstrap * truncated
     not_done = 1.0 - dones.astype(jnp.float32)
 
     def backward(carry, xs):
@@ -358,6 +361,13 @@ def critic_input(env_state, privileged: bool) -> jax.Array:
     return env_state.privileged_obs if privileged else env_state.obs
 
 
+def final_critic_input(env_state, privileged: bool) -> jax.Array | None:
+    """The critic's view of the state that ended each episode this step (before the auto-reset),
+    if the env reports it in ``info['final_privileged_obs']`` / ``info['final_obs']``."""
+    key = "final_privileged_obs" if privileged else "final_obs"
+    return env_state.info.get(key)
+
+
 def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
     """``update(train_state, carry, progress) -> (train_state, carry, stats)``, to be jitted.
 
@@ -368,6 +378,9 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
     policy = make_policy(cfg)
     num_instances = env.num_instances
 
+    def value_of(train_state: TrainState, critic_obs: jax.Array) -> jax.Array:
+        return policy.value(train_state.params, train_state.critic_stats, train_state.value_stats, critic_obs)
+
     def env_step(step_carry, _):
         carry, train_state, rng = step_carry
         rng, k_act = jax.random.split(rng)
@@ -377,16 +390,16 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
         log_std = train_state.params["log_std"]
         action = mean + jnp.exp(log_std) * jax.random.normal(k_act, mean.shape)
         log_prob = gaussian_log_prob(mean, log_std, action)
-        value = policy.value(
-            train_state.params, train_state.critic_stats, train_state.value_stats, critic_obs
-        )
+        value = value_of(train_state, critic_obs)
         next_state = env.step(state, jnp.clip(action, -1.0, 1.0))
+        final = final_critic_input(next_state, privileged_critic)
+        bootstrap = value if final is None else value_of(train_state, final)
         done = next_state.done
         ep_return = carry.episode_return + next_state.reward
         ep_length = carry.episode_length + 1
         out = {
             "obs": obs, "critic_obs": critic_obs, "action": action, "log_prob": log_prob, "mean": mean,
-            "value": value, "reward": next_state.reward * cfg.reward_scale, "done": done,
+            "value": value, "bootstrap": bootstrap, "reward": next_state.reward * cfg.reward_scale, "done": done,
             "truncated": next_state.info["truncated"], "instance": state.info["instance_id"],
             "success": next_state.metrics["success"], "ep_return": jnp.where(done, ep_return, 0.0),
             "ep_length": jnp.where(done, ep_length, 0), "metrics": next_state.metrics,
@@ -400,15 +413,10 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
         (carry, _, _), traj = jax.lax.scan(
             env_step, (carry, train_state, k_roll), None, length=cfg.rollout_steps
         )
-        last_value = policy.value(
-            train_state.params,
-            train_state.critic_stats,
-            train_state.value_stats,
-            critic_input(carry.env_state, privileged_critic),
-        )
+        last_value = value_of(train_state, critic_input(carry.env_state, privileged_critic))
         adv, target = gae(
             traj["reward"], traj["value"], traj["done"], traj["truncated"].astype(jnp.float32),
-            last_value, cfg.gamma, cfg.gae_lambda,
+            last_value, cfg.gamma, cfg.gae_lambda, bootstrap=traj["bootstrap"],
         )  # fmt: skip
         flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
         adv_flat = flat(adv)

@@ -8,8 +8,10 @@ close to its target, later stages start it anywhere. Reward terms follow the con
 scales: ``r_hp`` is the differential distance term of SPEC.md (``(D(t-1) - D(t)) / D_max``,
 scaled by ``reward.scales.r_hp``), ``r_T`` the success bonus (1 when the distance is below
 ``SUCCESS_RADIUS``, which ends the episode), scaled by ``reward.scales.r_T``; ``reward.disabled``
-and a stage's ``disabled_terms`` switch terms off. Observations carry Gaussian noise; the critic's
-``privileged_obs`` is noise-free.
+and a stage's ``disabled_terms`` switch terms off. Like the MJX env, the scaled terms are reported
+as ``metrics['reward/<term>']`` and the observations of the step that ended an episode as
+``info['final_obs']`` / ``info['final_privileged_obs']``. Observations carry Gaussian noise; the
+critic's ``privileged_obs`` is noise-free.
 """
 
 from __future__ import annotations
@@ -145,7 +147,8 @@ class ToyReachEnv:
             "stage": stage,
             "truncated": jnp.zeros(self.num_envs, bool),
         }
-        metrics = {"r_hp": zeros, "r_T": zeros, "success": zeros, "distance": privileged[:, -1]}
+        metrics = {"reward/r_hp": zeros, "reward/r_T": zeros, "success": zeros, "distance": privileged[:, -1]}
+        info = {**info, "final_obs": obs, "final_privileged_obs": privileged}
         return State(obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info, pos, k_next)
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -163,13 +166,15 @@ class ToyReachEnv:
         truncated = (step_count >= self.episode_steps) & ~success
         done = success | truncated
         metrics = {
-            "r_hp": weighted[:, 0],
-            "r_T": weighted[:, 1],
+            "reward/r_hp": weighted[:, 0],
+            "reward/r_T": weighted[:, 1],
             "success": success.astype(jnp.float32),
             "distance": d_after,
         }
+        # the observation of the step that ended an episode, before the auto-reset replaces it
+        k_start, k_obs, k_final, k_next = jax.random.split(state.rng, 4)
+        final_obs, final_privileged = self._observe(k_final, pos, instance)
         # auto-reset: finished envs start a new episode with the stage the trainer set
-        k_start, k_obs, k_next = jax.random.split(state.rng, 3)
         new_instance, new_pos = self._start(k_start, stage, jnp.arange(self.num_envs))
         pos = jnp.where(done[:, None], new_pos, pos)
         instance = jnp.where(done, new_instance, instance)
@@ -180,5 +185,7 @@ class ToyReachEnv:
             "step": jnp.where(done, 0, step_count),
             "stage": stage,
             "truncated": truncated,
+            "final_obs": final_obs,
+            "final_privileged_obs": final_privileged,
         }
         return State(obs, privileged, weighted.sum(-1), done, metrics, info, pos, k_next)

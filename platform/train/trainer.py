@@ -20,7 +20,7 @@ import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from fcg.config import Config
+from fcg.config import CATEGORIES, Config
 from fcg.errors import FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
@@ -69,14 +69,22 @@ def enable_compilation_cache(runs_root: str | Path) -> Path:
 
 
 def instance_names(env) -> list[str]:
-    return list(getattr(env, "instance_names", [f"instance_{i}" for i in range(env.num_instances)]))
+    """Names of the env's instances: ``env.instance_names``, else ``env.instances[i].name``."""
+    if hasattr(env, "instance_names"):
+        return list(env.instance_names)
+    instances = getattr(env, "instances", None)
+    if instances is not None:
+        return [getattr(inst, "name", f"instance_{i}") for i, inst in enumerate(instances)]
+    return [f"instance_{i}" for i in range(env.num_instances)]
 
 
 def instance_categories(env) -> tuple[list[str], np.ndarray]:
-    """(category names, category index of every instance)."""
-    names = list(getattr(env, "categories", ["all"]))
-    index = np.asarray(getattr(env, "instance_category", np.zeros(env.num_instances, int)))
-    return names, index
+    """(category names, category index of every instance): ``env.categories`` (default
+    ``fcg.config.CATEGORIES``) and ``env.instance_category`` (or ``env.category_of``)."""
+    index = getattr(env, "instance_category", getattr(env, "category_of", None))
+    if index is None:
+        return ["all"], np.zeros(env.num_instances, int)
+    return list(getattr(env, "categories", CATEGORIES)), np.asarray(index)
 
 
 @dataclass
@@ -105,12 +113,20 @@ class _Window:
             self.metric_sums[key] = self.metric_sums.get(key, 0.0) + float(value)
 
 
+def metric_name(key: str) -> str:
+    """The logged name of an env metric: reward terms as ``reward/<term>`` (the env may name them
+    ``reward/<term>`` or ``<term>`` with an ``r_`` prefix), everything else as ``env/<key>``."""
+    if key.startswith("reward/"):
+        return key
+    return "reward/" + key if key.startswith("r_") else "env/" + key
+
+
 def summarize(
     window: _Window, stats: dict[str, Any], env, scheduler: CurriculumScheduler
 ) -> dict[str, float]:
     """The metrics of one log line: success overall, per category and per instance (episodes that
     ended since the last line), curriculum, reward terms (``reward/<term>``: per-step mean of the
-    env's ``metrics[term]``), other env metrics (``env/<key>``), losses of the last update."""
+    env's scaled term), other env metrics (``env/<key>``), losses of the last update."""
     out: dict[str, float] = {}
     episodes, successes = window.episodes, window.successes
     total = episodes.sum()
@@ -134,8 +150,7 @@ def summarize(
     for key, value in window.metric_sums.items():
         if key == "success":
             continue
-        prefix = "reward/" if key.startswith("r_") else "env/"
-        out[prefix + key] = value / window.updates
+        out[metric_name(key)] = value / window.updates
     for key, value in stats.items():
         if key.startswith("loss/"):
             out[key] = float(value)
