@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import sys
 
-import typer
-
 import fcg
+import typer
 from fcg.errors import FcgError
 
 app = typer.Typer(
@@ -36,10 +35,12 @@ def _root(
 
 
 def _mount() -> None:
+    from fcg.robot.cli import app as robot_app
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
+    app.add_typer(robot_app, name="robot", help="Inspect the UR5e + SIH-like hand model.")
     register_train(app)
 
 

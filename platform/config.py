@@ -14,9 +14,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
-
 from fcg.errors import ConfigError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 CATEGORIES = ("drill", "spray_bottle", "mug")
 
@@ -85,8 +84,8 @@ class RobotConfig(Section):
         (0.1, 0.0, 0.0), description="UR5e base in the world: env.init workspace x 0.35..0.85 lies 0.25..0.75 m in front of it"
     )
     table_height: float = Field(0.0, description="table top z in the world frame, metres")
-    arm_kp: float = Field(2000.0, gt=0, description="arm position-actuator gain, N m / rad")
-    arm_kv: float = Field(200.0, ge=0, description="arm joint damping, N m s / rad")
+    arm_kp: float = Field(4000.0, gt=0, description="arm position gain, N m / rad (wrists x0.25); docs/robot.md")
+    arm_kv: float = Field(150.0, ge=0, description="arm actuator damping, N m s / rad (wrists x0.25)")
     hand_kp: float = Field(5.0, gt=0)
     hand_kv: float = Field(0.3, ge=0)
     ik_iterations: int = Field(3, ge=1, le=50)

@@ -15,7 +15,7 @@ is the extended digit direction. Both links flex about the local -y axis, so a p
 curls the digit towards its local +z. For the four fingers the base rotation is the identity
 (they curl towards the palm normal +z). The thumb's base rotation is its opposition joint (about
 the hand's -x axis, through ``THUMB.base_pos``) applied to ``THUMB_REST_ROTATION``: at
-opposition 0 the thumb lies in the palm plane, spread 50 degrees away from the index and flexes
+opposition 0 the thumb lies in the palm plane, spread 70 degrees away from the index and flexes
 across the palm; at opposition pi/2 it stands in front of the palm and flexes towards the
 fingers.
 
@@ -55,7 +55,7 @@ WRIST_POS = (-PALM_HALF_SIZE[0], 0.0, -PALM_HALF_SIZE[2])  # centre of the wrist
 # Finger axes lie 9 mm below the palm surface, so an extended finger's palmar side is flush
 # with the palm. Spacing 19 mm across the 8.5 cm palm (index on the thumb side, -y).
 _FINGER_Z = -0.009
-THUMB = Digit("thumb", (-0.025, -0.030, -0.010), 0.050, 0.052, 0.0105, "thumb_flexion", "thumb_distal")
+THUMB = Digit("thumb", (-0.040, -0.030, -0.010), 0.050, 0.052, 0.0105, "thumb_flexion", "thumb_distal")
 INDEX = Digit("index", (0.048, -0.0285, _FINGER_Z), 0.042, 0.040, 0.0085, "index_proximal", "index_distal")
 MIDDLE = Digit("middle", (0.050, -0.0095, _FINGER_Z), 0.045, 0.045, 0.0090, "middle_proximal", "middle_distal")
 RING = Digit("ring", (0.046, 0.0095, _FINGER_Z), 0.042, 0.041, 0.0085, "ring_proximal", "ring_distal")
@@ -63,7 +63,7 @@ LITTLE = Digit("little", (0.040, 0.0285, _FINGER_Z), 0.033, 0.032, 0.0075, "litt
 DIGITS: tuple[Digit, ...] = (THUMB, INDEX, MIDDLE, RING, LITTLE)
 DIGIT_NAMES = tuple(d.name for d in DIGITS)  # order of every [5, ...] array in this module
 
-THUMB_SPREAD = math.radians(50.0)  # thumb direction at opposition 0: 50 deg from x towards -y
+THUMB_SPREAD = math.radians(70.0)  # thumb direction at opposition 0: 70 deg from x towards -y
 THUMB_OPPOSITION_AXIS = (-1.0, 0.0, 0.0)  # positive opposition swings the thumb to the palm side (+z)
 FLEXION_AXIS = (0.0, -1.0, 0.0)  # in each digit's local frame: positive flexion curls towards local +z
 

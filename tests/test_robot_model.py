@@ -1,0 +1,183 @@
+"""The MjSpec robot and scene: structure, sites vs the hand's numpy kinematics, couplings under load,
+arm tracking at 30 Hz, collision filtering, MJX."""
+
+import itertools
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from fcg.config import RobotConfig
+from fcg.robot import hand
+from fcg.robot import model as M
+from fcg.robot import scene as S
+
+
+@pytest.fixture(scope="module")
+def robot():
+    model = M.robot_spec(RobotConfig()).compile()
+    return model, mujoco.MjData(model)
+
+
+def random_hulls(k: int, v: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.normal(size=(k, v, 3)) * 0.03 + rng.normal(size=(k, 1, 3)) * 0.03
+
+
+def test_structure(robot):
+    model, _ = robot
+    assert [model.joint(i).name for i in range(model.njnt)] == list(M.ARM_JOINTS + hand.JOINT_NAMES)
+    assert [model.actuator(i).name for i in range(model.nu)] == list(M.ARM_JOINTS + hand.ACTUATED)
+    assert model.neq == 6
+    for name in ("hand", "flange", *M.POINT_SITES):
+        assert model.site(name).id >= 0
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+    assert model.opt.timestep == pytest.approx(1 / 120)
+    assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    np.testing.assert_allclose(model.jnt_range[:6], M.ARM_RANGE)  # radians, not degrees
+
+
+def test_sites_equal_numpy_hand_kinematics(robot):
+    model, data = robot
+    rng = np.random.default_rng(0)
+    lo, hi = hand.ACTUATED_RANGE.T
+    ids = M.site_ids(model)
+    hand_id = model.site("hand").id
+    for _ in range(10):
+        q5 = lo + (hi - lo) * rng.random(5)
+        data.qpos[:6] = rng.uniform(-3, 3, 6)
+        data.qpos[6:17] = hand.expand_joints(q5)
+        mujoco.mj_kinematics(model, data)
+        rot, origin = data.site_xmat[hand_id].reshape(3, 3), data.site_xpos[hand_id]
+        local = (data.site_xpos[ids] - origin) @ rot
+        pts = hand.finger_points(q5)
+        np.testing.assert_allclose(local[:5], pts["tip"], atol=1e-9)
+        np.testing.assert_allclose(local[5:], pts["mid"], atol=1e-9)
+
+
+def test_hold_points_jax_equals_numpy():
+    rng = np.random.default_rng(1)
+    tips, mids = rng.normal(size=(4, 5, 3)), rng.normal(size=(4, 5, 3))
+    got = jax.jit(M.hold_points)(jnp.asarray(tips), jnp.asarray(mids))
+    np.testing.assert_allclose(np.asarray(got), hand.hold_points(tips, mids), atol=1e-6)
+
+
+def test_couplings_keep_their_ratios_under_load(robot):
+    """External torques on the follower joints (0.2 N m, opposing flexion) while the actuators hold
+    mid-range targets: every follower stays within 0.02 rad of ratio * leader."""
+    model, data = robot
+    mujoco.mj_resetData(model, data)
+    data.qpos[:6] = M.NEUTRAL_ARM_Q
+    data.ctrl[:6] = M.NEUTRAL_ARM_Q
+    data.ctrl[6:] = hand.ACTUATED_RANGE.mean(axis=1)
+    followers = [model.joint(f).dofadr[0] for f, _, _ in hand.COUPLINGS]
+    for step in range(240):
+        data.qfrc_applied[:] = 0
+        data.qfrc_applied[followers] = -0.2 if step % 60 < 30 else 0.2  # alternating load
+        mujoco.mj_step(model, data)
+    for follower, leader, ratio in hand.COUPLINGS:
+        qf = data.qpos[model.joint(follower).qposadr[0]]
+        ql = data.qpos[model.joint(leader).qposadr[0]]
+        assert abs(qf - ratio * ql) < 0.02, (follower, qf, ratio * ql)
+
+
+def test_arm_tracks_30hz_targets_without_oscillation(robot):
+    """A 30 Hz stream of joint targets moving 0.5 rad/s, then held: the lag stays small and the
+    arm settles without overshooting the final target by more than 5 mrad."""
+    model, data = robot
+    mujoco.mj_resetData(model, data)
+    data.qpos[:6] = M.NEUTRAL_ARM_Q
+    substeps = round((1 / 30) / model.opt.timestep)
+    lag, overshoot = [], []
+    target = M.NEUTRAL_ARM_Q.copy()
+    for step in range(60):
+        if step < 30:
+            target = target + 0.5 / 30
+        data.ctrl[:6] = target
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+        err = target - data.qpos[:6]
+        (lag if step < 30 else overshoot).append(err)
+    lag, overshoot = np.abs(np.array(lag)), -np.array(overshoot)  # overshoot > 0: past the target
+    print(f"arm tracking at 30 Hz: lag while moving {lag[5:].max():.4f} rad, overshoot {overshoot.max():.4f} rad, "
+          f"final error {np.abs(overshoot[-1]).max():.5f} rad")  # fmt: skip
+    assert lag[5:].max() < 0.015
+    assert overshoot.max() < 0.005
+    assert np.abs(overshoot[-1]).max() < 0.002
+
+
+def _group(model, geom_id):
+    return {M.TABLE_BIT: "table", M.OBJECT_BIT: "object", M.HAND_BIT: "hand", M.ARM_BIT: "arm", 0: "visual"}[
+        int(model.geom_contype[geom_id])
+    ]
+
+
+@pytest.mark.parametrize("arm_collides", [False, True])
+def test_collision_filter_allows_only_the_intended_pairs(arm_collides):
+    model = S.build_scene(random_hulls(2, 12), RobotConfig(), arm_collides_with_object=arm_collides).compile()
+    pairs = set()
+    for g1, g2 in itertools.combinations(range(model.ngeom), 2):
+        if model.geom_bodyid[g1] == model.geom_bodyid[g2]:
+            continue
+        if (model.geom_contype[g1] & model.geom_conaffinity[g2]) or (model.geom_contype[g2] & model.geom_conaffinity[g1]):
+            pairs.add(frozenset((_group(model, g1), _group(model, g2))))
+    expected = {frozenset(p) for p in (("hand", "object"), ("object", "table"), ("hand", "table"))}
+    if arm_collides:
+        expected.add(frozenset(("arm", "object")))
+    assert pairs == expected
+    assert [model.geom(f"object_hull_{k}").type for k in range(2)] == [mujoco.mjtGeom.mjGEOM_MESH] * 2
+
+
+def _world_vertices(model, data, geom_name):
+    g = model.geom(geom_name).id
+    mesh = model.geom_dataid[g]
+    verts = model.mesh_vert[model.mesh_vertadr[mesh] : model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+    return data.geom_xpos[g] + verts @ data.geom_xmat[g].reshape(3, 3).T
+
+
+def test_object_rests_on_table_in_cpu_mujoco():
+    cfg = RobotConfig()
+    model = S.build_scene(random_hulls(2, 12), cfg, object_mass=0.7).compile()
+    data = mujoco.MjData(model)
+    assert model.body("object").mass == pytest.approx(0.7)
+    data.qpos[:6] = data.ctrl[:6] = M.NEUTRAL_ARM_Q
+    for _ in range(240):
+        mujoco.mj_step(model, data)
+    adr = model.joint("object_free").qposadr[0]
+    lowest = min(_world_vertices(model, data, f"object_hull_{k}")[:, 2].min() for k in range(2))
+    assert abs(lowest - cfg.table_height) < 0.005
+    assert np.abs(data.qvel[adr:adr + 6]).max() < 0.05
+
+
+def test_bad_hulls_name_the_problem():
+    with pytest.raises(S.SceneError, match="hulls"):
+        S.build_scene(np.zeros((2, 3)), RobotConfig())
+    with pytest.raises(S.SceneError, match=r"hulls\[0\]: degenerate"):
+        S.build_scene(np.zeros((1, 8, 3)), RobotConfig())
+
+
+@pytest.mark.slow
+def test_mjx_step_runs_and_matches_cpu():
+    """The scene goes through mjx.put_model and mjx.step (JAX backend); after 0.1 s the object
+    height agrees with CPU MuJoCo. Compiling takes minutes on a 2-core CPU."""
+    from mujoco import mjx
+
+    model = S.build_scene(random_hulls(1, 8), RobotConfig()).compile()
+    data = mujoco.MjData(model)
+    data.qpos[:6] = data.ctrl[:6] = M.NEUTRAL_ARM_Q
+    data.qpos[model.joint("object_free").qposadr[0] + 2] += 0.02  # dropped from 2 cm
+    mjx_model = mjx.put_model(model)
+    mjx_data = mjx.put_data(model, data)
+    step = jax.jit(mjx.step)
+    start = time.perf_counter()
+    for _ in range(12):
+        mjx_data = step(mjx_model, mjx_data)
+        mujoco.mj_step(model, data)
+    print(f"mjx: 12 steps incl. compile {time.perf_counter() - start:.0f} s")
+    adr = model.joint("object_free").qposadr[0]
+    assert not bool(jnp.isnan(mjx_data.qpos).any())
+    assert float(mjx_data.qpos[adr + 2]) == pytest.approx(data.qpos[adr + 2], abs=2e-3)
+    np.testing.assert_allclose(np.asarray(mjx_data.qpos[:6]), data.qpos[:6], atol=1e-3)
