@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import sys
 
-import fcg
 import typer
+
+import fcg
 from fcg.errors import FcgError
 
 app = typer.Typer(

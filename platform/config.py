@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from fcg.errors import ConfigError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from fcg.errors import ConfigError
 
 CATEGORIES = ("drill", "spray_bottle", "mug")
 

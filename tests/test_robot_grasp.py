@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+
 from fcg.config import RobotConfig
 from fcg.robot import hand
 from fcg.robot import kinematics as K

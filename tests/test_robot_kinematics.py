@@ -7,10 +7,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from fcg.config import RobotConfig
 from fcg.robot import kinematics as K
 from fcg.robot import model as M
-from scipy.spatial.transform import Rotation
 
 BASE = np.array(RobotConfig().base_pos)
 

@@ -14,6 +14,7 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+
 from fcg.robot import model as M
 
 _D = np.array(M.DH_D)

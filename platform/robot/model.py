@@ -21,6 +21,7 @@ import math
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+
 from fcg.robot import hand
 
 # --------------------------------------------------------------------------- UR5e (UR's published data)

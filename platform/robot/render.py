@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+
 from fcg.errors import FcgError
 
 
@@ -24,11 +25,12 @@ def render_neutral_png(out: Path, width: int = 960, height: int = 720) -> str:
     if os.environ["MUJOCO_GL"] == "osmesa":
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     import mujoco
+    from PIL import Image
+
     from fcg.config import RobotConfig
     from fcg.robot import model as M
     from fcg.robot import scene as S
     from fcg.utils.atomic import atomic_open
-    from PIL import Image
 
     cfg = RobotConfig()
     spec = S.build_scene(None, cfg)

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
 from fcg.errors import FcgError
 from fcg.robot import model as M
-from scipy.spatial import ConvexHull, QhullError
 
 TABLE_FRICTION = 0.8
 OBJECT_FRICTION = 0.8
