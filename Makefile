@@ -20,13 +20,20 @@ $(STAMP): pyproject.toml setup.py
 	$(PY) -m pip install -q -e '.[dev]'
 	@touch $@
 
-# System packages (Debian): headless Chromium for the browser tests. Skipped when present.
+# System packages (Debian): headless Chromium for the browser tests, OSMesa for offscreen MuJoCo
+# rendering. Skipped when present.
 $(SYSTAMP): $(STAMP)
 	@if ! command -v chromium >/dev/null 2>&1; then \
 	  if command -v apt-get >/dev/null 2>&1; then \
 	    echo "installing chromium (browser tests)"; \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; \
 	  else echo "warning: no apt-get; browser tests will be skipped"; fi; \
+	fi
+	@if ! ldconfig -p 2>/dev/null | grep -q libOSMesa; then \
+	  if command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing libosmesa6 (headless MuJoCo rendering: fcg robot show)"; \
+	    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libosmesa6 >/dev/null; \
+	  else echo "warning: no apt-get; fcg robot show needs MUJOCO_GL=egl"; fi; \
 	fi
 	@touch $@
 

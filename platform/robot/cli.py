@@ -20,3 +20,24 @@ def show(
 
     backend = render_neutral_png(out, width, height)
     typer.echo(f"wrote {out} ({backend})")
+
+
+@app.command("calibrate")
+def calibrate(
+    samples: int = typer.Option(200_000, min=1000, help="random joint configurations for J_max"),
+    reach_samples: int = typer.Option(2000, min=10, help="random hand poses for the reachability check"),
+) -> None:
+    """Recompute J_max (15 % of the largest |det J|) and the workspace reachability of the default config."""
+    from fcg.config import InitConfig, RobotConfig
+    from fcg.robot import kinematics as K
+
+    robot, init = RobotConfig(), InitConfig()
+    jmax = K.calibrate_jmax(samples)
+    typer.echo(f"J_max = {jmax:.4f} (stored: {K.J_MAX:.4f}) from {samples} configurations")
+    reach = K.workspace_reachability(
+        robot.base_pos, robot.table_height, init.workspace_min, init.workspace_max, samples=reach_samples
+    )
+    typer.echo(
+        f"reachable hand poses over the workspace {init.workspace_min}..{init.workspace_max} with the base at "
+        f"{robot.base_pos}: {reach:.1%} of {reach_samples}"
+    )

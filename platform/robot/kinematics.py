@@ -161,3 +161,39 @@ def calibrate_jmax(samples: int = 200_000, seed: int = 0, fraction: float = 0.15
         q = lo + (hi - lo) * rng.random((min(chunk, samples - start), 6))
         best = max(best, float(jnp.max(batched(jnp.asarray(q, dtype=jnp.float32)))))
     return fraction * best
+
+
+def workspace_reachability(
+    base_pos=(0.1, 0.0, 0.0),
+    table_height: float = 0.0,
+    workspace_min=(0.35, -0.35),
+    workspace_max=(0.85, 0.35),
+    height=(0.05, 0.45),
+    samples: int = 2000,
+    iterations: int = 300,
+    seed: int = 0,
+) -> float:
+    """Fraction of random hand poses over the table workspace that IK reaches (< 1 mm, < 0.01 rad)
+    from the neutral pose: uniform x, y in the workspace, z ``height`` above the table, palm down
+    or palm sideways (50/50), yaw uniform in +-90 degrees."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(workspace_min, workspace_max, (samples, 2))
+    z = table_height + rng.uniform(*height, samples)
+    yaw = rng.uniform(-math.pi / 2, math.pi / 2, samples)
+    palm_down = np.diag([1.0, -1.0, -1.0])
+    palm_side = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
+    base_rot = np.where((rng.random(samples) < 0.5)[:, None, None], palm_down, palm_side)
+    c, s = np.cos(yaw), np.sin(yaw)
+    rz = np.zeros((samples, 3, 3))
+    rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
+    target_rot = jnp.asarray(rz @ base_rot, dtype=jnp.float32)
+    target_pos = jnp.asarray(np.c_[xy, z], dtype=jnp.float32)
+    base = jnp.asarray(base_pos, dtype=jnp.float32)
+    q0 = jnp.asarray(M.NEUTRAL_ARM_Q, dtype=jnp.float32)
+
+    def reached(p, r):
+        q = solve_ik(q0, p, r, iterations, 0.02, base)
+        err = pose_error(q, p, r, base)
+        return (jnp.linalg.norm(err[:3]) < 1e-3) & (jnp.linalg.norm(err[3:]) < 0.01)
+
+    return float(jnp.mean(jax.jit(jax.vmap(reached))(target_pos, target_rot)))
