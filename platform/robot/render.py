@@ -19,8 +19,9 @@ class RenderError(FcgError):
     pass
 
 
-def render_neutral_png(out: Path, width: int = 960, height: int = 720) -> str:
-    """Write the neutral-pose image to ``out``; returns the GL backend used."""
+def render_neutral_png(out: Path, width: int = 960, height: int = 720, hand_closeup: bool = False) -> str:
+    """Write the neutral-pose image to ``out``; returns the GL backend used. ``hand_closeup``: the
+    hand seen from below with the thumb opposed and the fingers half closed, sites drawn."""
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     if os.environ["MUJOCO_GL"] == "osmesa":
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
@@ -39,6 +40,10 @@ def render_neutral_png(out: Path, width: int = 960, height: int = 720) -> str:
     model = spec.compile()
     data = mujoco.MjData(model)
     data.qpos[:6] = M.NEUTRAL_ARM_Q
+    if hand_closeup:
+        from fcg.robot import hand
+
+        data.qpos[6:17] = hand.expand_joints([1.4, 0.3, 0.6, 0.8, 1.0])
     mujoco.mj_forward(model, data)
     try:
         renderer = mujoco.Renderer(model, height, width)
@@ -48,9 +53,15 @@ def render_neutral_png(out: Path, width: int = 960, height: int = 720) -> str:
             "install libosmesa6 (make system-deps) or set MUJOCO_GL=egl on a machine with a GPU"
         ) from None
     camera = mujoco.MjvCamera()
-    camera.lookat[:] = np.asarray(cfg.base_pos) + [0.3, 0.0, 0.3]
-    camera.distance, camera.azimuth, camera.elevation = 1.6, 140.0, -25.0
-    renderer.update_scene(data, camera)
+    option = mujoco.MjvOption()
+    if hand_closeup:
+        camera.lookat[:] = data.site_xpos[model.site("hand").id]
+        camera.distance, camera.azimuth, camera.elevation = 0.35, 160.0, 55.0
+        option.sitegroup[:] = 1
+    else:
+        camera.lookat[:] = np.asarray(cfg.base_pos) + [0.3, 0.0, 0.3]
+        camera.distance, camera.azimuth, camera.elevation = 1.6, 140.0, -25.0
+    renderer.update_scene(data, camera, option)
     pixels = renderer.render()
     renderer.close()
     out = Path(out)
