@@ -40,7 +40,9 @@ def scripted_grasp(center_in_hand, mass: float, lift: float = 0.20) -> dict:
     data = mujoco.MjData(model)
     base = jnp.asarray(cfg.base_pos)
     hand_pos = cyl_pos - HAND_ROT @ np.asarray(center_in_hand)
-    q_arm = np.asarray(_ik(jnp.asarray(M.NEUTRAL_ARM_Q), jnp.asarray(hand_pos), jnp.asarray(HAND_ROT), 100, 0.02, base))
+    q_arm = np.asarray(
+        _ik(jnp.asarray(M.NEUTRAL_ARM_Q), jnp.asarray(hand_pos), jnp.asarray(HAND_ROT), 100, 0.02, base)
+    )
     open5 = np.array([np.pi / 2, 0.0, 0.0, 0.0, 0.0])
     closed5 = np.array([np.pi / 2, hand.ACTUATED_RANGE[1, 1], *hand.ACTUATED_RANGE[2:, 1]])
     data.qpos[:6] = data.ctrl[:6] = q_arm
@@ -62,7 +64,9 @@ def scripted_grasp(center_in_hand, mass: float, lift: float = 0.20) -> dict:
         data.ctrl[6:] = open5 + (closed5 - open5) * np.array([0.0, thumb, fingers, fingers, fingers])
         if 1.0 <= t < 2.5:  # lift over 1.2 s, then hold
             target = hand_pos + np.array([0.0, 0.0, lift * min(1.0, (t - 1.0) / 1.2)])
-            target_q = np.asarray(_ik(jnp.asarray(target_q), jnp.asarray(target), jnp.asarray(HAND_ROT), 3, 0.02, base))
+            target_q = np.asarray(
+                _ik(jnp.asarray(target_q), jnp.asarray(target), jnp.asarray(HAND_ROT), 3, 0.02, base)
+            )
             data.ctrl[:6] = target_q
         for _ in range(substeps):
             mujoco.mj_step(model, data)

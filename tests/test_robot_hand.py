@@ -31,7 +31,9 @@ def test_open_hand_tips_lie_along_x_and_thumb_on_minus_y():
     for i, d in enumerate(hand.DIGITS[1:], start=1):
         expected = np.array(d.base_pos) + [d.proximal_length + d.distal_length, 0, 0]
         np.testing.assert_allclose(pts["tip"][i], expected, atol=1e-12)
-        np.testing.assert_allclose(pts["mid"][i], np.array(d.base_pos) + [d.proximal_length, 0, 0], atol=1e-12)
+        np.testing.assert_allclose(
+            pts["mid"][i], np.array(d.base_pos) + [d.proximal_length, 0, 0], atol=1e-12
+        )
     thumb_dir = pts["tip"][0] - np.array(hand.THUMB.base_pos)
     assert thumb_dir[1] < -0.05 and abs(thumb_dir[2]) < 1e-12  # spread in the palm plane, -y side
 

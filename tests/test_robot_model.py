@@ -123,7 +123,9 @@ def test_collision_filter_allows_only_the_intended_pairs(arm_collides):
     for g1, g2 in itertools.combinations(range(model.ngeom), 2):
         if model.geom_bodyid[g1] == model.geom_bodyid[g2]:
             continue
-        if (model.geom_contype[g1] & model.geom_conaffinity[g2]) or (model.geom_contype[g2] & model.geom_conaffinity[g1]):
+        if (model.geom_contype[g1] & model.geom_conaffinity[g2]) or (
+            model.geom_contype[g2] & model.geom_conaffinity[g1]
+        ):
             pairs.add(frozenset((_group(model, g1), _group(model, g2))))
     expected = {frozenset(p) for p in (("hand", "object"), ("object", "table"), ("hand", "table"))}
     if arm_collides:
@@ -150,7 +152,7 @@ def test_object_rests_on_table_in_cpu_mujoco():
     adr = model.joint("object_free").qposadr[0]
     lowest = min(_world_vertices(model, data, f"object_hull_{k}")[:, 2].min() for k in range(2))
     assert abs(lowest - cfg.table_height) < 0.005
-    assert np.abs(data.qvel[adr:adr + 6]).max() < 0.05
+    assert np.abs(data.qvel[adr : adr + 6]).max() < 0.05
 
 
 def test_bad_hulls_name_the_problem():

@@ -14,7 +14,9 @@ def show(
     out: Path = typer.Option(Path("robot.png"), "--out", help="PNG file to write."),
     width: int = typer.Option(960, min=64, max=4096),
     height: int = typer.Option(720, min=64, max=4096),
-    hand: bool = typer.Option(False, "--hand", help="Close-up of the hand (thumb opposed, fingers half closed)."),
+    hand: bool = typer.Option(
+        False, "--hand", help="Close-up of the hand (thumb opposed, fingers half closed)."
+    ),
 ) -> None:
     """Render the robot at its neutral pose over the table (MuJoCo offscreen renderer)."""
     from fcg.robot.render import render_neutral_png

@@ -57,7 +57,9 @@ WRIST_POS = (-PALM_HALF_SIZE[0], 0.0, -PALM_HALF_SIZE[2])  # centre of the wrist
 _FINGER_Z = -0.009
 THUMB = Digit("thumb", (-0.040, -0.030, -0.010), 0.050, 0.052, 0.0105, "thumb_flexion", "thumb_distal")
 INDEX = Digit("index", (0.048, -0.0285, _FINGER_Z), 0.042, 0.040, 0.0085, "index_proximal", "index_distal")
-MIDDLE = Digit("middle", (0.050, -0.0095, _FINGER_Z), 0.045, 0.045, 0.0090, "middle_proximal", "middle_distal")
+MIDDLE = Digit(
+    "middle", (0.050, -0.0095, _FINGER_Z), 0.045, 0.045, 0.0090, "middle_proximal", "middle_distal"
+)
 RING = Digit("ring", (0.046, 0.0095, _FINGER_Z), 0.042, 0.041, 0.0085, "ring_proximal", "ring_distal")
 LITTLE = Digit("little", (0.040, 0.0285, _FINGER_Z), 0.033, 0.032, 0.0075, "little_proximal", "little_distal")
 DIGITS: tuple[Digit, ...] = (THUMB, INDEX, MIDDLE, RING, LITTLE)
@@ -82,7 +84,13 @@ JOINT_NAMES = (
 )  # fmt: skip
 
 ACTUATED = ("thumb_opposition", "thumb_flexion", "index", "middle", "ring_little")
-ACTUATED_LEADER_JOINT = ("thumb_opposition", "thumb_flexion", "index_proximal", "middle_proximal", "ring_proximal")
+ACTUATED_LEADER_JOINT = (
+    "thumb_opposition",
+    "thumb_flexion",
+    "index_proximal",
+    "middle_proximal",
+    "ring_proximal",
+)
 ACTUATED_RANGE = np.array(
     [
         [0.0, math.pi / 2],  # thumb opposition: in the palm plane -> in front of the palm

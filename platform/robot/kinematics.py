@@ -151,7 +151,9 @@ def solve_ik(
     return q
 
 
-def calibrate_jmax(samples: int = 200_000, seed: int = 0, fraction: float = 0.15, chunk: int = 20_000) -> float:
+def calibrate_jmax(
+    samples: int = 200_000, seed: int = 0, fraction: float = 0.15, chunk: int = 20_000
+) -> float:
     """``fraction`` of the largest |det J| over uniformly random joint configurations (J_MAX)."""
     rng = np.random.default_rng(seed)
     lo, hi = M.ARM_RANGE[:, 0], M.ARM_RANGE[:, 1]

@@ -33,11 +33,20 @@ DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
 DH_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
 
 ARM_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-ARM_BODIES = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link", "wrist_3_link")
+ARM_BODIES = (
+    "shoulder_link",
+    "upper_arm_link",
+    "forearm_link",
+    "wrist_1_link",
+    "wrist_2_link",
+    "wrist_3_link",
+)
 # UR5e datasheet: +-360 deg on every joint; the elbow is limited to +-180 deg as in UR's software
 # (the forearm would hit the upper arm beyond). Speed 180 deg/s on every joint; torque 150 N m
 # (size-3 joints: base, shoulder, elbow) and 28 N m (size-1 wrist joints).
-ARM_RANGE = np.array([[-2 * math.pi, 2 * math.pi]] * 2 + [[-math.pi, math.pi]] + [[-2 * math.pi, 2 * math.pi]] * 3)
+ARM_RANGE = np.array(
+    [[-2 * math.pi, 2 * math.pi]] * 2 + [[-math.pi, math.pi]] + [[-2 * math.pi, 2 * math.pi]] * 3
+)
 ARM_VELOCITY_LIMIT = np.full(6, math.pi)
 ARM_TORQUE_LIMIT = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 # Link masses and centres of mass in DH frame i (UR's published dynamics table).
@@ -121,7 +130,14 @@ _ARM_CAPSULES = (
     (((0, 0, 0.0), (0, 0, 0.0996)), 0.040),
 )
 _CAPSULE_BODY = (0, 1, 1, 2, 3, 4, 5)
-_LINK_SHAPE = ((0.06, 0.16, 2), (0.054, 0.425, 0), (0.045, 0.39, 0), (0.045, 0.13, 2), (0.045, 0.10, 2), (0.04, 0.05, 2))
+_LINK_SHAPE = (
+    (0.06, 0.16, 2),
+    (0.054, 0.425, 0),
+    (0.045, 0.39, 0),
+    (0.045, 0.13, 2),
+    (0.045, 0.10, 2),
+    (0.04, 0.05, 2),
+)
 
 
 def add_robot(spec: mujoco.MjSpec, robot_cfg) -> None:
@@ -187,7 +203,10 @@ def _add_hand(spec: mujoco.MjSpec, parent, pos: np.ndarray, rot: np.ndarray, rob
     for digit in hand.DIGITS:
         if digit is hand.THUMB:
             base = palm.add_body(
-                name="thumb_proximal", pos=list(digit.base_pos), quat=_quat(hand.THUMB_REST_ROTATION), gravcomp=1.0
+                name="thumb_proximal",
+                pos=list(digit.base_pos),
+                quat=_quat(hand.THUMB_REST_ROTATION),
+                gravcomp=1.0,
             )
             opposition_axis = hand.THUMB_REST_ROTATION.T @ np.array(hand.THUMB_OPPOSITION_AXIS)
             _add_hinge(base, "thumb_opposition", opposition_axis)
@@ -211,7 +230,9 @@ def _add_hand(spec: mujoco.MjSpec, parent, pos: np.ndarray, rot: np.ndarray, rob
             name=f"couple_{follower}", type=mujoco.mjtEq.mjEQ_JOINT, name1=follower, name2=leader,
             data=[0.0, ratio, 0, 0, 0] + [0.0] * 7,
         )  # fmt: skip
-    for name, leader, (lo, hi) in zip(hand.ACTUATED, hand.ACTUATED_LEADER_JOINT, hand.ACTUATED_RANGE, strict=True):
+    for name, leader, (lo, hi) in zip(
+        hand.ACTUATED, hand.ACTUATED_LEADER_JOINT, hand.ACTUATED_RANGE, strict=True
+    ):
         act = spec.add_actuator(name=name, target=leader, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=robot_cfg.hand_kp, kv=robot_cfg.hand_kv)
         act.ctrlrange = [lo, hi]
@@ -233,7 +254,9 @@ def _add_hinge(body, name: str, axis) -> None:
     )  # fmt: skip
 
 
-def set_physics_options(spec: mujoco.MjSpec, timestep: float = 1 / 120, iterations: int = 5, ls_iterations: int = 8):
+def set_physics_options(
+    spec: mujoco.MjSpec, timestep: float = 1 / 120, iterations: int = 5, ls_iterations: int = 8
+):
     """NOTES.md's MJX settings: Newton, implicitfast, pyramidal cone, Euler damping off."""
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

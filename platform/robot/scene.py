@@ -67,7 +67,9 @@ def build_scene(
     )  # fmt: skip
     M.add_robot(spec, robot_cfg)
     if hulls is not None:
-        _add_object(spec, np.asarray(hulls, dtype=float), robot_cfg, object_mass, object_pos, arm_collides_with_object)
+        _add_object(
+            spec, np.asarray(hulls, dtype=float), robot_cfg, object_mass, object_pos, arm_collides_with_object
+        )
     return spec
 
 
