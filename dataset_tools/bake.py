@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import os
 import re
 import shutil
@@ -25,6 +26,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import trimesh
 from fcg.config import DatasetConfig
 from fcg.dataset_tools import collision as collision_step
@@ -108,6 +110,33 @@ def is_current(folder: Path, bake_key: str) -> bool:
     return meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
 
 
+def point_parts(parts: dict) -> dict[str, np.ndarray]:
+    """The functional parts that are points (not directions or heights)."""
+    return {
+        name: np.asarray(value, float)
+        for name, value in parts.items()
+        if isinstance(value, list)
+        and len(value) == 3
+        and not name.endswith(("axis", "dir", "direction", "normal"))
+    }
+
+
+def keep_out_points(parts: dict) -> np.ndarray:
+    """[n, 3] functional openings the collision hulls should leave free (parts named ``*opening*``,
+    e.g. a mug's handle_opening_center): hull merges that would cover them come last."""
+    points = [p for name, p in point_parts(parts).items() if "opening" in name]
+    return np.stack(points) if points else np.zeros((0, 3))
+
+
+def _parts_inside(parts: dict, hulls: np.ndarray) -> dict[str, bool]:
+    """Which functional points the collision hulls cover: a handle opening inside means a closed handle."""
+    points = point_parts(parts)
+    if not points:
+        return {}
+    inside = collision_step.inside_hulls(np.stack(list(points.values())), hulls)
+    return {name: bool(flag) for name, flag in zip(points, inside, strict=True)}
+
+
 def _reusable(folder: Path, previous: dict, step: str, key: str) -> bool:
     """The old ``<step>.npz`` was made with the same key and is byte-for-byte what was recorded."""
     path = folder / f"{step}.npz"
@@ -137,8 +166,10 @@ def write_instance(
         write_bytes(tmp / "visual.obj", export_obj(mesh))
         mesh = read_visual(tmp / "visual.obj")
         content = mesh_hash(mesh)
+        keep_out = keep_out_points(meta.get("parts", {}))
         keys = {
             "collision": _key(
+                keep_out.tolist(),
                 content,
                 coacd_params(config.coacd),
                 config.collision.model_dump(),
@@ -149,11 +180,12 @@ def write_instance(
         if _reusable(folder, previous, "collision", keys["collision"]):
             shutil.copy2(folder / "collision.npz", tmp / "collision.npz")
             report = previous["collision"]
+            hulls = collision_step.load_collision(tmp / "collision.npz")
         else:
             started = time.perf_counter()
             raw = decompose(mesh, config.coacd, cache=cache_dir(), name=name)
             hulls = collision_step.batchable_hulls(
-                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull
+                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull, keep_out
             )
             collision_step.save_collision(tmp / "collision.npz", hulls)
             report = {
@@ -164,6 +196,7 @@ def write_instance(
                 **collision_step.fidelity(mesh, hulls),
                 "seconds": round(time.perf_counter() - started, 2),
             }
+        report = {**report, "parts_inside_collision": _parts_inside(meta.get("parts", {}), hulls)}
         if _reusable(folder, previous, "sdf", keys["sdf"]):
             shutil.copy2(folder / "sdf.npz", tmp / "sdf.npz")
             grid = load_sdf(tmp / "sdf.npz")
@@ -286,7 +319,10 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
     if todo:
         workers = min(config.workers or os.cpu_count() or 1, len(todo))
         config_json = config.model_dump_json()
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # spawn, not fork: the parent runs rich's refresh thread, and forking a threaded process can deadlock
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        ) as pool:
             futures = {
                 pool.submit(bake_generated, c, i, config_json, str(root)): instance_id(c, i) for c, i in todo
             }

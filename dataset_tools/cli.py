@@ -140,7 +140,9 @@ def ls(name: str = typer.Argument(None, help="dataset name or folder; all datase
     from fcg.dataset_tools.paths import fcg_home
 
     if name is None:
-        table = Table("dataset", "instances", "categories", "path")
+        table = Table()
+        for column in ("dataset", "instances", "categories", "path"):
+            table.add_column(column, no_wrap=column != "path")
         for manifest_path in sorted((fcg_home() / "datasets").glob("*/manifest.json")):
             manifest = load_manifest(manifest_path.parent)
             table.add_row(
@@ -153,7 +155,9 @@ def ls(name: str = typer.Argument(None, help="dataset name or folder; all datase
         return
     root = _root_of(name)
     manifest = load_manifest(root)
-    table = Table("instance", "category", "split", "source", "IoU", "surf mean mm", "volume cm^3", "grasps")
+    table = Table()
+    for column in ("instance", "category", "split", "source", "IoU", "surf mm", "cm^3", "grasps"):
+        table.add_column(column, no_wrap=True)
     from fcg.dataset_tools.manifest import read_meta
 
     for instance, entry in manifest["instances"].items():

@@ -35,17 +35,31 @@ def hull_volume(points: np.ndarray) -> float:
         return 0.0
 
 
-def merge_to(hulls: list[np.ndarray], count: int) -> list[np.ndarray]:
-    """Merge hulls pairwise, cheapest added volume first, until ``count`` remain."""
+def _covers(points: np.ndarray, keep_out: np.ndarray) -> bool:
+    """True if the convex hull of ``points`` contains any of the ``keep_out`` points."""
+    if len(keep_out) == 0:
+        return False
+    eq = ConvexHull(points).equations
+    return bool(((keep_out @ eq[:, :3].T + eq[:, 3]) <= 0).all(axis=1).any())
+
+
+def merge_to(hulls: list[np.ndarray], count: int, keep_out: np.ndarray | None = None) -> list[np.ndarray]:
+    """Merge hulls pairwise, cheapest added volume first, until ``count`` remain.
+
+    A merge whose hull would cover a ``keep_out`` point (a functional opening such as a mug
+    handle's hole, where fingers must pass) is taken only when every remaining merge would.
+    """
     hulls = [np.asarray(h, float) for h in hulls]
+    keep_out = np.zeros((0, 3)) if keep_out is None else np.asarray(keep_out, float).reshape(-1, 3)
     volumes = [hull_volume(h) for h in hulls]
     while len(hulls) > count:
-        best, pair = np.inf, (0, 1)
+        best, pair = (True, np.inf), (0, 1)
         for i in range(len(hulls)):
             for j in range(i + 1, len(hulls)):
-                added = hull_volume(np.vstack([hulls[i], hulls[j]])) - volumes[i] - volumes[j]
-                if added < best:
-                    best, pair = added, (i, j)
+                joint = np.vstack([hulls[i], hulls[j]])
+                cost = (_covers(joint, keep_out), hull_volume(joint) - volumes[i] - volumes[j])
+                if cost < best:
+                    best, pair = cost, (i, j)
         i, j = pair
         merged = np.vstack([hulls[i], hulls[j]])
         merged = merged[ConvexHull(merged).vertices]
@@ -133,12 +147,14 @@ def to_fixed_vertices(points: np.ndarray, count: int, seed: int = 0) -> np.ndarr
     raise DatasetError(f"could not bring a hull to {count} vertices in general position")
 
 
-def batchable_hulls(hulls: list[np.ndarray], hulls_per_object: int, vertices_per_hull: int) -> np.ndarray:
-    """CoACD's hulls -> float32 [K, V, 3] (see the module docstring)."""
+def batchable_hulls(
+    hulls: list[np.ndarray], hulls_per_object: int, vertices_per_hull: int, keep_out: np.ndarray | None = None
+) -> np.ndarray:
+    """CoACD's hulls -> float32 [K, V, 3] (see the module docstring); ``keep_out``: see ``merge_to``."""
     hulls = [h for h in hulls if len(h) >= 4 and hull_volume(h) > 0]
     if not hulls:
         raise DatasetError("no hull with volume to build collision shapes from")
-    hulls = merge_to(hulls, hulls_per_object)
+    hulls = merge_to(hulls, hulls_per_object, keep_out)
     hulls = split_to(hulls, hulls_per_object)
     hulls = sorted(hulls, key=lambda h: tuple(np.round(h.mean(0), 6)))  # stable order, independent of CoACD's
     return np.stack([to_fixed_vertices(h, vertices_per_hull, seed=k) for k, h in enumerate(hulls)])

@@ -16,14 +16,9 @@ VIEWS = (("side (x-z)", 0, 2), ("top (x-y)", 0, 1), ("front (y-z)", 1, 2))
 
 def _targets(folder: Path, meta: dict) -> dict[str, np.ndarray]:
     """Named points to mark: functional parts (3-vectors that are points) and grasp targets."""
-    points = {}
-    for name, value in meta.get("parts", {}).items():
-        if (
-            isinstance(value, list)
-            and len(value) == 3
-            and not name.endswith(("axis", "dir", "direction", "normal"))
-        ):
-            points[name] = np.asarray(value, float)
+    from fcg.dataset_tools.bake import point_parts
+
+    points = point_parts(meta.get("parts", {}))
     if (folder / GRASPS).exists():
         grasps = json.loads((folder / GRASPS).read_text())
         if "explicit" in grasps:

@@ -146,3 +146,26 @@ def test_bad_import_writes_nothing(baked, tmp_path):
         import_files([good, bad], "drill", config)  # all files are checked before any is written
     assert _mtimes(root) == before
     assert not list(root.glob("drill/*good*")) and not list(root.glob("drill/.*"))
+
+
+REAL = Path("/work/shared/data/real_meshes")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not REAL.exists(), reason="real meshes not on this machine")
+def test_real_meshes_import_and_bake(tmp_path, monkeypatch):
+    """The three real meshes, as they are, through the CLI into a dataset that validates except
+    for the grasp annotations they do not have yet (about a minute: CoACD on three meshes)."""
+    from fcg.cli import main
+
+    monkeypatch.setenv("FCG_HOME", str(tmp_path))
+    for category, path in (("drill", "drills/4.obj"), ("mug", "mugs/1.obj"), ("spray_bottle", "spray_bottles/1.obj")):
+        main(["dataset", "import", str(REAL / path), "--category", category, "--forward", "-y", "--name", "real"])
+    root = tmp_path / "datasets" / "real"
+    manifest, problems = validate(root)
+    assert len(manifest["instances"]) == 3
+    assert sorted(p.reason.split(":")[0] for p in problems) == ["no grasps.json"] * 3
+    for entry in manifest["instances"].values():
+        meta = json.loads((root / entry["path"] / "meta.json").read_text())
+        assert meta["collision"]["volume_iou"] > 0.15
+        assert check_batchable(load_collision(root / entry["path"] / "collision.npz"), 4, 16) == []

@@ -62,6 +62,26 @@ def test_merge_takes_the_cheapest_pair():
     np.testing.assert_allclose(extents, [0.04, 0.08], atol=1e-9)
 
 
+def test_merge_leaves_a_keep_out_point_free_while_it_can():
+    """A ring of 4 bars around a hole plus a block: the cheapest merges close the ring's hole; with
+    the hole's centre as keep-out point the block is merged into a bar instead."""
+    bars = [
+        trimesh.creation.box((0.1, 0.02, 0.02)).vertices + [0, 0.04, 0],
+        trimesh.creation.box((0.1, 0.02, 0.02)).vertices + [0, -0.04, 0],
+        trimesh.creation.box((0.02, 0.06, 0.02)).vertices + [0.04, 0, 0],
+        trimesh.creation.box((0.02, 0.06, 0.02)).vertices + [-0.04, 0, 0],
+        trimesh.creation.box((0.05, 0.05, 0.05)).vertices + [0.12, 0, 0],
+    ]
+    hole = np.zeros((1, 3))
+    from fcg.dataset_tools.collision import inside_hulls
+
+    assert inside_hulls(hole, merge_to(bars, 4))[0]
+    kept = merge_to(bars, 4, keep_out=hole)
+    assert not inside_hulls(hole, kept)[0]
+    # when every merge covers it, the merge still happens (the count is a hard requirement)
+    assert len(merge_to(bars[:4], 1, keep_out=hole)) == 1
+
+
 def test_split_through_the_centroid_across_the_longest_axis():
     box = trimesh.creation.box((0.2, 0.04, 0.06)).vertices
     a, b = split_hull(box)
