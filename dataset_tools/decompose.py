@@ -1,5 +1,6 @@
 """CoACD convex decomposition: one subprocess per mesh (a crash or a hang costs that mesh only),
-meshes in parallel, results cached by the content hash of mesh + parameters + CoACD version.
+results cached by the content hash of mesh + parameters + CoACD version. Meshes run in parallel
+because the bake runs instances in parallel worker processes (``bake.bake_dataset``).
 
 Run as ``python -m fcg.dataset_tools.decompose IN.npz OUT.npz PARAMS_JSON``: the worker side.
 """
@@ -8,11 +9,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import subprocess
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from importlib import metadata
 from pathlib import Path
 
@@ -94,16 +93,6 @@ def decompose(
     if cached is not None:
         _save_hulls(cached, hulls)
     return hulls
-
-
-def decompose_many(
-    meshes: dict[str, trimesh.Trimesh], config: CoacdConfig, workers: int = 0, cache: str | Path | None = None
-) -> dict[str, list[np.ndarray]]:
-    """Decompose several meshes at once; each is its own subprocess, ``workers`` at a time."""
-    workers = workers or os.cpu_count() or 1
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {name: pool.submit(decompose, mesh, config, cache, name) for name, mesh in meshes.items()}
-        return {name: future.result() for name, future in futures.items()}
 
 
 def _worker(src: str, out: str, params_json: str) -> None:

@@ -159,8 +159,24 @@ def test_real_meshes_import_and_bake(tmp_path, monkeypatch):
     from fcg.cli import main
 
     monkeypatch.setenv("FCG_HOME", str(tmp_path))
-    for category, path in (("drill", "drills/4.obj"), ("mug", "mugs/1.obj"), ("spray_bottle", "spray_bottles/1.obj")):
-        main(["dataset", "import", str(REAL / path), "--category", category, "--forward", "-y", "--name", "real"])
+    for category, path in (
+        ("drill", "drills/4.obj"),
+        ("mug", "mugs/1.obj"),
+        ("spray_bottle", "spray_bottles/1.obj"),
+    ):
+        main(
+            [
+                "dataset",
+                "import",
+                str(REAL / path),
+                "--category",
+                category,
+                "--forward",
+                "-y",
+                "--name",
+                "real",
+            ]
+        )
     root = tmp_path / "datasets" / "real"
     manifest, problems = validate(root)
     assert len(manifest["instances"]) == 3
@@ -169,3 +185,50 @@ def test_real_meshes_import_and_bake(tmp_path, monkeypatch):
         meta = json.loads((root / entry["path"] / "meta.json").read_text())
         assert meta["collision"]["volume_iou"] > 0.15
         assert check_batchable(load_collision(root / entry["path"] / "collision.npz"), 4, 16) == []
+
+
+def test_cli_import_ls_show_validate(tmp_path, monkeypatch, capsys):
+    from fcg.cli import main
+
+    monkeypatch.setenv("FCG_HOME", str(tmp_path))
+    source = tmp_path / "bottle.glb"
+    body = trimesh.creation.cylinder(0.03, 0.2, sections=24)
+    body.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))  # long axis on y
+    body.export(source)
+    fast = [
+        "--set",
+        "dataset.coacd.resolution=300",
+        "--set",
+        "dataset.coacd.mcts_iterations=10",
+        "--set",
+        "dataset.coacd.preprocess_resolution=20",
+        "--set",
+        "dataset.sdf.resolution=24",
+    ]
+    main(
+        [
+            "dataset",
+            "import",
+            str(source),
+            "--category",
+            "spray_bottle",
+            "--up",
+            "y",
+            "--forward",
+            "z",
+            "--name",
+            "mine",
+            *fast,
+        ]
+    )
+    folder = tmp_path / "datasets" / "mine" / "spray_bottle" / "spray_bottle_import_bottle"
+    meta = json.loads((folder / "meta.json").read_text())
+    np.testing.assert_allclose(meta["bbox_max"][2], 0.1, atol=1e-6)  # source y (the long axis) is now up
+    main(["dataset", "ls", "mine"])
+    assert "spray_bottle_import_bottle" in capsys.readouterr().out
+    sheet = tmp_path / "sheet.png"
+    main(["dataset", "show", "spray_bottle_import_bottle", "--name", "mine", "-o", str(sheet)])
+    assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit) as info:
+        main(["dataset", "show", "nope", "--name", "mine"])
+    assert info.value.code == 2 and "no instance 'nope'" in capsys.readouterr().err

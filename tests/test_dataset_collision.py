@@ -17,6 +17,7 @@ from fcg.dataset_tools.collision import (
     to_fixed_vertices,
 )
 from fcg.dataset_tools.decompose import cache_key, decompose
+from fcg.errors import DatasetError
 from scipy.spatial import ConvexHull
 
 
@@ -143,3 +144,11 @@ def test_mug_like_shape_end_to_end(tmp_path):
     report = fidelity(mug, hulls, samples=50_000)
     assert 0.2 < report["volume_iou"] < 0.9  # the hull union fills much of the cup's cavity
     assert report["mesh_to_hulls_mean_m"] < 0.01
+
+
+def test_coacd_timeout_is_a_clear_error(tmp_path):
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    with pytest.raises(DatasetError) as info:
+        decompose(box, CoacdConfig(timeout_s=0.05), cache=tmp_path, name="slow_box")
+    assert "slow_box: CoACD did not finish within 0.05 s" in str(info.value)
+    assert not (tmp_path / "coacd").exists()  # nothing cached from a failed run
