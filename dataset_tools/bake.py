@@ -15,6 +15,7 @@ Caching, so that a re-bake with nothing changed is a no-op:
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import multiprocessing
 import os
@@ -23,7 +24,6 @@ import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -39,24 +39,30 @@ from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_dir, write_bytes, write_json
 
 STEP_MODULES = {
-    "collision": ("decompose", "collision"),
-    "sdf": ("sdf",),
-    "instance": ("bake", "mass", "manifest", "decompose", "collision", "sdf"),
-}
+    "collision": ("fcg.dataset_tools.decompose", "fcg.dataset_tools.collision"),
+    "sdf": ("fcg.dataset_tools.sdf",),
+    "instance": (
+        "fcg.dataset_tools.bake", "fcg.dataset_tools.mass", "fcg.dataset_tools.manifest",
+        "fcg.dataset_tools.decompose", "fcg.dataset_tools.collision", "fcg.dataset_tools.sdf",
+    ),
+    # generated meshes, parts and grasps: the generators, the grasp annotator and the hand it uses
+    "generated": ("fcg.dataset_tools.generators", "fcg.dataset_tools.grasps", "fcg.robot.hand"),
+}  # fmt: skip
 HASHED_ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz")  # grasps.json may be re-annotated later
 
 
 def source_hash(*modules: str) -> str:
-    """sha256 over the source of ``fcg.dataset_tools.<module>`` (a package: all its .py files)."""
+    """sha256 over the source files of the named modules (a package: every .py file under it).
+    This is the "code version" in the bake keys: editing a step re-runs that step."""
     digest = hashlib.sha256()
-    base = resources.files("fcg.dataset_tools")
     for name in modules:
-        target = base / name
-        files = (
-            sorted(Path(str(target)).rglob("*.py")) if target.is_dir() else [Path(str(base / f"{name}.py"))]
-        )
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise ModuleNotFoundError(name)
+        origin = Path(spec.origin)
+        files = sorted(origin.parent.rglob("*.py")) if spec.submodule_search_locations else [origin]
         for path in files:
-            digest.update(path.name.encode())
+            digest.update(str(path.relative_to(origin.parent)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
 
@@ -243,7 +249,7 @@ def _readable(folder: Path) -> None:
 
 
 def generated_key(category: str, index: int, split: str, config: DatasetConfig) -> str:
-    return _key("generated", category, index, config.seed, split, source_hash("generators"),
+    return _key("generated", category, index, config.seed, split, source_hash(*STEP_MODULES["generated"]),
                 source_hash(*STEP_MODULES["instance"]), settings(config))  # fmt: skip
 
 
