@@ -152,3 +152,20 @@ def test_coacd_timeout_is_a_clear_error(tmp_path):
         decompose(box, CoacdConfig(timeout_s=0.05), cache=tmp_path, name="slow_box")
     assert "slow_box: CoACD did not finish within 0.05 s" in str(info.value)
     assert not (tmp_path / "coacd").exists()  # nothing cached from a failed run
+
+
+def test_mujoco_sees_v_vertices_and_2v_minus_4_faces_for_every_hull():
+    """The contract with the MJX env: MuJoCo's own hull of each of our hulls has the same size."""
+    import mujoco
+
+    rng = np.random.default_rng(3)
+    raw = [_cube([0, 0, 0]), _cube([0.1, 0, 0])] + [rng.normal(size=(80, 3)) * 0.02 + [0, 0.1, 0]]
+    hulls = batchable_hulls(raw, 4, 16)
+    spec = mujoco.MjSpec()
+    body = spec.worldbody.add_body(name="object")
+    for k, h in enumerate(hulls):
+        spec.add_mesh(name=f"hull{k}", uservert=h.astype(np.float64).ravel().tolist())
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"hull{k}")
+    model = spec.compile()
+    assert model.mesh_vertnum.tolist() == [16] * 4
+    assert model.mesh_facenum.tolist() == [28] * 4
