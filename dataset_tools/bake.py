@@ -107,13 +107,8 @@ def _artifacts_intact(folder: Path, meta: dict) -> bool:
 
 def is_current(folder: Path, bake_key: str) -> bool:
     """True when the instance at ``folder`` was baked with ``bake_key`` and is intact."""
-    if not (folder / "meta.json").exists():
-        return False
-    try:
-        meta = read_meta(folder)
-    except DatasetError:
-        return False
-    return meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
+    meta = _meta_or_empty(folder)
+    return bool(meta) and meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
 
 
 def point_parts(parts: dict) -> dict[str, np.ndarray]:
@@ -143,6 +138,14 @@ def _parts_inside(parts: dict, hulls: np.ndarray) -> dict[str, bool]:
     return {name: bool(flag) for name, flag in zip(points, inside, strict=True)}
 
 
+def _meta_or_empty(folder: Path) -> dict:
+    """The instance's meta.json, or {} when it is missing or unreadable (then nothing is reused)."""
+    try:
+        return read_meta(folder) if (folder / "meta.json").exists() else {}
+    except DatasetError:
+        return {}
+
+
 def _reusable(folder: Path, previous: dict, step: str, key: str) -> bool:
     """The old ``<step>.npz`` was made with the same key and is byte-for-byte what was recorded."""
     path = folder / f"{step}.npz"
@@ -166,7 +169,7 @@ def write_instance(
     ``write_grasps(path)`` writes grasps.json; without it an existing grasps.json (an annotation)
     is carried over.
     """
-    previous = read_meta(folder) if (folder / "meta.json").exists() else {}
+    previous = _meta_or_empty(folder)
     name = folder.name
     with atomic_dir(folder) as tmp:
         write_bytes(tmp / "visual.obj", export_obj(mesh))
@@ -315,7 +318,7 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
     wanted_ids = {instance_id(c, i) for c, i in wanted}
     for folder in instance_dirs(root):  # generated instances no longer wanted
         if folder.parent.name in config.categories and folder.name not in wanted_ids:
-            if read_meta(folder).get("source") == "generated":
+            if _meta_or_empty(folder).get("source") == "generated":
                 shutil.rmtree(folder)
 
     baked, failed = [], {}

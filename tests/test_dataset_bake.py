@@ -232,3 +232,12 @@ def test_cli_import_ls_show_validate(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit) as info:
         main(["dataset", "show", "nope", "--name", "mine"])
     assert info.value.code == 2 and "no instance 'nope'" in capsys.readouterr().err
+
+
+def test_corrupt_meta_is_rebaked(baked):
+    config, root, _ = baked
+    (root / "drill" / "drill_000" / "meta.json").write_text("{not json")
+    assert any("meta.json" in p.reason for p in validate(root)[1])
+    summary = bake_dataset(config)
+    assert [b["id"] for b in summary["baked"]] == ["drill_000"]
+    assert {p.instance for p in validate(root)[1]} <= {"drill_import_box_mm"}  # that one only lacks grasps
