@@ -15,16 +15,18 @@ Caching, so that a re-bake with nothing changed is a no-op:
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
+import multiprocessing
 import os
 import re
 import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import trimesh
 from fcg.config import DatasetConfig
 from fcg.dataset_tools import collision as collision_step
@@ -37,24 +39,30 @@ from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_dir, write_bytes, write_json
 
 STEP_MODULES = {
-    "collision": ("decompose", "collision"),
-    "sdf": ("sdf",),
-    "instance": ("bake", "mass", "manifest", "decompose", "collision", "sdf"),
-}
+    "collision": ("fcg.dataset_tools.decompose", "fcg.dataset_tools.collision"),
+    "sdf": ("fcg.dataset_tools.sdf",),
+    "instance": (
+        "fcg.dataset_tools.bake", "fcg.dataset_tools.mass", "fcg.dataset_tools.manifest",
+        "fcg.dataset_tools.decompose", "fcg.dataset_tools.collision", "fcg.dataset_tools.sdf",
+    ),
+    # generated meshes, parts and grasps: the generators, the grasp annotator and the hand it uses
+    "generated": ("fcg.dataset_tools.generators", "fcg.dataset_tools.grasps", "fcg.robot.hand"),
+}  # fmt: skip
 HASHED_ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz")  # grasps.json may be re-annotated later
 
 
 def source_hash(*modules: str) -> str:
-    """sha256 over the source of ``fcg.dataset_tools.<module>`` (a package: all its .py files)."""
+    """sha256 over the source files of the named modules (a package: every .py file under it).
+    This is the "code version" in the bake keys: editing a step re-runs that step."""
     digest = hashlib.sha256()
-    base = resources.files("fcg.dataset_tools")
     for name in modules:
-        target = base / name
-        files = (
-            sorted(Path(str(target)).rglob("*.py")) if target.is_dir() else [Path(str(base / f"{name}.py"))]
-        )
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.origin is None:
+            raise ModuleNotFoundError(name)
+        origin = Path(spec.origin)
+        files = sorted(origin.parent.rglob("*.py")) if spec.submodule_search_locations else [origin]
         for path in files:
-            digest.update(path.name.encode())
+            digest.update(str(path.relative_to(origin.parent)).encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
 
@@ -99,13 +107,43 @@ def _artifacts_intact(folder: Path, meta: dict) -> bool:
 
 def is_current(folder: Path, bake_key: str) -> bool:
     """True when the instance at ``folder`` was baked with ``bake_key`` and is intact."""
-    if not (folder / "meta.json").exists():
-        return False
+    meta = _meta_or_empty(folder)
+    return bool(meta) and meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
+
+
+def point_parts(parts: dict) -> dict[str, np.ndarray]:
+    """The functional parts that are points (not directions or heights)."""
+    return {
+        name: np.asarray(value, float)
+        for name, value in parts.items()
+        if isinstance(value, list)
+        and len(value) == 3
+        and not name.endswith(("axis", "dir", "direction", "normal"))
+    }
+
+
+def keep_out_points(parts: dict) -> np.ndarray:
+    """[n, 3] functional openings the collision hulls should leave free (parts named ``*opening*``,
+    e.g. a mug's handle_opening_center): hull merges that would cover them come last."""
+    points = [p for name, p in point_parts(parts).items() if "opening" in name]
+    return np.stack(points) if points else np.zeros((0, 3))
+
+
+def _parts_inside(parts: dict, hulls: np.ndarray) -> dict[str, bool]:
+    """Which functional points the collision hulls cover: a handle opening inside means a closed handle."""
+    points = point_parts(parts)
+    if not points:
+        return {}
+    inside = collision_step.inside_hulls(np.stack(list(points.values())), hulls)
+    return {name: bool(flag) for name, flag in zip(points, inside, strict=True)}
+
+
+def _meta_or_empty(folder: Path) -> dict:
+    """The instance's meta.json, or {} when it is missing or unreadable (then nothing is reused)."""
     try:
-        meta = read_meta(folder)
+        return read_meta(folder) if (folder / "meta.json").exists() else {}
     except DatasetError:
-        return False
-    return meta.get("bake_key") == bake_key and _artifacts_intact(folder, meta)
+        return {}
 
 
 def _reusable(folder: Path, previous: dict, step: str, key: str) -> bool:
@@ -131,14 +169,16 @@ def write_instance(
     ``write_grasps(path)`` writes grasps.json; without it an existing grasps.json (an annotation)
     is carried over.
     """
-    previous = read_meta(folder) if (folder / "meta.json").exists() else {}
+    previous = _meta_or_empty(folder)
     name = folder.name
     with atomic_dir(folder) as tmp:
         write_bytes(tmp / "visual.obj", export_obj(mesh))
         mesh = read_visual(tmp / "visual.obj")
         content = mesh_hash(mesh)
+        keep_out = keep_out_points(meta.get("parts", {}))
         keys = {
             "collision": _key(
+                keep_out.tolist(),
                 content,
                 coacd_params(config.coacd),
                 config.collision.model_dump(),
@@ -149,11 +189,12 @@ def write_instance(
         if _reusable(folder, previous, "collision", keys["collision"]):
             shutil.copy2(folder / "collision.npz", tmp / "collision.npz")
             report = previous["collision"]
+            hulls = collision_step.load_collision(tmp / "collision.npz")
         else:
             started = time.perf_counter()
             raw = decompose(mesh, config.coacd, cache=cache_dir(), name=name)
             hulls = collision_step.batchable_hulls(
-                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull
+                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull, keep_out
             )
             collision_step.save_collision(tmp / "collision.npz", hulls)
             report = {
@@ -164,6 +205,7 @@ def write_instance(
                 **collision_step.fidelity(mesh, hulls),
                 "seconds": round(time.perf_counter() - started, 2),
             }
+        report = {**report, "parts_inside_collision": _parts_inside(meta.get("parts", {}), hulls)}
         if _reusable(folder, previous, "sdf", keys["sdf"]):
             shutil.copy2(folder / "sdf.npz", tmp / "sdf.npz")
             grid = load_sdf(tmp / "sdf.npz")
@@ -210,7 +252,7 @@ def _readable(folder: Path) -> None:
 
 
 def generated_key(category: str, index: int, split: str, config: DatasetConfig) -> str:
-    return _key("generated", category, index, config.seed, split, source_hash("generators"),
+    return _key("generated", category, index, config.seed, split, source_hash(*STEP_MODULES["generated"]),
                 source_hash(*STEP_MODULES["instance"]), settings(config))  # fmt: skip
 
 
@@ -276,7 +318,7 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
     wanted_ids = {instance_id(c, i) for c, i in wanted}
     for folder in instance_dirs(root):  # generated instances no longer wanted
         if folder.parent.name in config.categories and folder.name not in wanted_ids:
-            if read_meta(folder).get("source") == "generated":
+            if _meta_or_empty(folder).get("source") == "generated":
                 shutil.rmtree(folder)
 
     baked, failed = [], {}
@@ -286,7 +328,10 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
     if todo:
         workers = min(config.workers or os.cpu_count() or 1, len(todo))
         config_json = config.model_dump_json()
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # spawn, not fork: the parent runs rich's refresh thread, and forking a threaded process can deadlock
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        ) as pool:
             futures = {
                 pool.submit(bake_generated, c, i, config_json, str(root)): instance_id(c, i) for c, i in todo
             }

@@ -146,3 +146,98 @@ def test_bad_import_writes_nothing(baked, tmp_path):
         import_files([good, bad], "drill", config)  # all files are checked before any is written
     assert _mtimes(root) == before
     assert not list(root.glob("drill/*good*")) and not list(root.glob("drill/.*"))
+
+
+REAL = Path("/work/shared/data/real_meshes")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not REAL.exists(), reason="real meshes not on this machine")
+def test_real_meshes_import_and_bake(tmp_path, monkeypatch):
+    """The three real meshes, as they are, through the CLI into a dataset that validates except
+    for the grasp annotations they do not have yet (about a minute: CoACD on three meshes)."""
+    from fcg.cli import main
+
+    monkeypatch.setenv("FCG_HOME", str(tmp_path))
+    for category, path in (
+        ("drill", "drills/4.obj"),
+        ("mug", "mugs/1.obj"),
+        ("spray_bottle", "spray_bottles/1.obj"),
+    ):
+        main(
+            [
+                "dataset",
+                "import",
+                str(REAL / path),
+                "--category",
+                category,
+                "--forward",
+                "-y",
+                "--name",
+                "real",
+            ]
+        )
+    root = tmp_path / "datasets" / "real"
+    manifest, problems = validate(root)
+    assert len(manifest["instances"]) == 3
+    assert sorted(p.reason.split(":")[0] for p in problems) == ["no grasps.json"] * 3
+    for entry in manifest["instances"].values():
+        meta = json.loads((root / entry["path"] / "meta.json").read_text())
+        assert meta["collision"]["volume_iou"] > 0.15
+        assert check_batchable(load_collision(root / entry["path"] / "collision.npz"), 4, 16) == []
+
+
+def test_cli_import_ls_show_validate(tmp_path, monkeypatch, capsys):
+    from fcg.cli import main
+
+    monkeypatch.setenv("FCG_HOME", str(tmp_path))
+    source = tmp_path / "bottle.glb"
+    body = trimesh.creation.cylinder(0.03, 0.2, sections=24)
+    body.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))  # long axis on y
+    body.export(source)
+    fast = [
+        "--set",
+        "dataset.coacd.resolution=300",
+        "--set",
+        "dataset.coacd.mcts_iterations=10",
+        "--set",
+        "dataset.coacd.preprocess_resolution=20",
+        "--set",
+        "dataset.sdf.resolution=24",
+    ]
+    main(
+        [
+            "dataset",
+            "import",
+            str(source),
+            "--category",
+            "spray_bottle",
+            "--up",
+            "y",
+            "--forward",
+            "z",
+            "--name",
+            "mine",
+            *fast,
+        ]
+    )
+    folder = tmp_path / "datasets" / "mine" / "spray_bottle" / "spray_bottle_import_bottle"
+    meta = json.loads((folder / "meta.json").read_text())
+    np.testing.assert_allclose(meta["bbox_max"][2], 0.1, atol=1e-6)  # source y (the long axis) is now up
+    main(["dataset", "ls", "mine"])
+    assert "spray_bottle_import_bottle" in capsys.readouterr().out
+    sheet = tmp_path / "sheet.png"
+    main(["dataset", "show", "spray_bottle_import_bottle", "--name", "mine", "-o", str(sheet)])
+    assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit) as info:
+        main(["dataset", "show", "nope", "--name", "mine"])
+    assert info.value.code == 2 and "no instance 'nope'" in capsys.readouterr().err
+
+
+def test_corrupt_meta_is_rebaked(baked):
+    config, root, _ = baked
+    (root / "drill" / "drill_000" / "meta.json").write_text("{not json")
+    assert any("meta.json" in p.reason for p in validate(root)[1])
+    summary = bake_dataset(config)
+    assert [b["id"] for b in summary["baked"]] == ["drill_000"]
+    assert {p.instance for p in validate(root)[1]} <= {"drill_import_box_mm"}  # that one only lacks grasps

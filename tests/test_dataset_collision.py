@@ -17,6 +17,7 @@ from fcg.dataset_tools.collision import (
     to_fixed_vertices,
 )
 from fcg.dataset_tools.decompose import cache_key, decompose
+from fcg.errors import DatasetError
 from scipy.spatial import ConvexHull
 
 
@@ -60,6 +61,26 @@ def test_merge_takes_the_cheapest_pair():
     merged = merge_to(hulls, 2)
     extents = sorted(float(np.ptp(h[:, 0])) for h in merged)
     np.testing.assert_allclose(extents, [0.04, 0.08], atol=1e-9)
+
+
+def test_merge_leaves_a_keep_out_point_free_while_it_can():
+    """A ring of 4 bars around a hole plus a block: the cheapest merges close the ring's hole; with
+    the hole's centre as keep-out point the block is merged into a bar instead."""
+    bars = [
+        trimesh.creation.box((0.1, 0.02, 0.02)).vertices + [0, 0.04, 0],
+        trimesh.creation.box((0.1, 0.02, 0.02)).vertices + [0, -0.04, 0],
+        trimesh.creation.box((0.02, 0.06, 0.02)).vertices + [0.04, 0, 0],
+        trimesh.creation.box((0.02, 0.06, 0.02)).vertices + [-0.04, 0, 0],
+        trimesh.creation.box((0.05, 0.05, 0.05)).vertices + [0.12, 0, 0],
+    ]
+    hole = np.zeros((1, 3))
+    from fcg.dataset_tools.collision import inside_hulls
+
+    assert inside_hulls(hole, merge_to(bars, 4))[0]
+    kept = merge_to(bars, 4, keep_out=hole)
+    assert not inside_hulls(hole, kept)[0]
+    # when every merge covers it, the merge still happens (the count is a hard requirement)
+    assert len(merge_to(bars[:4], 1, keep_out=hole)) == 1
 
 
 def test_split_through_the_centroid_across_the_longest_axis():
@@ -123,3 +144,28 @@ def test_mug_like_shape_end_to_end(tmp_path):
     report = fidelity(mug, hulls, samples=50_000)
     assert 0.2 < report["volume_iou"] < 0.9  # the hull union fills much of the cup's cavity
     assert report["mesh_to_hulls_mean_m"] < 0.01
+
+
+def test_coacd_timeout_is_a_clear_error(tmp_path):
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    with pytest.raises(DatasetError) as info:
+        decompose(box, CoacdConfig(timeout_s=0.05), cache=tmp_path, name="slow_box")
+    assert "slow_box: CoACD did not finish within 0.05 s" in str(info.value)
+    assert not (tmp_path / "coacd").exists()  # nothing cached from a failed run
+
+
+def test_mujoco_sees_v_vertices_and_2v_minus_4_faces_for_every_hull():
+    """The contract with the MJX env: MuJoCo's own hull of each of our hulls has the same size."""
+    import mujoco
+
+    rng = np.random.default_rng(3)
+    raw = [_cube([0, 0, 0]), _cube([0.1, 0, 0])] + [rng.normal(size=(80, 3)) * 0.02 + [0, 0.1, 0]]
+    hulls = batchable_hulls(raw, 4, 16)
+    spec = mujoco.MjSpec()
+    body = spec.worldbody.add_body(name="object")
+    for k, h in enumerate(hulls):
+        spec.add_mesh(name=f"hull{k}", uservert=h.astype(np.float64).ravel().tolist())
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"hull{k}")
+    model = spec.compile()
+    assert model.mesh_vertnum.tolist() == [16] * 4
+    assert model.mesh_facenum.tolist() == [28] * 4
