@@ -187,6 +187,15 @@ def test_real_meshes_import_and_bake(tmp_path, monkeypatch):
         assert check_batchable(load_collision(root / entry["path"] / "collision.npz"), 4, 16) == []
 
 
+def _ok(argv):
+    """Run the CLI in-process; typer's standalone mode exits, with 0 on success."""
+    from fcg.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 0
+
+
 def test_cli_import_ls_show_validate(tmp_path, monkeypatch, capsys):
     from fcg.cli import main
 
@@ -205,7 +214,7 @@ def test_cli_import_ls_show_validate(tmp_path, monkeypatch, capsys):
         "--set",
         "dataset.sdf.resolution=24",
     ]
-    main(
+    _ok(
         [
             "dataset",
             "import",
@@ -224,10 +233,10 @@ def test_cli_import_ls_show_validate(tmp_path, monkeypatch, capsys):
     folder = tmp_path / "datasets" / "mine" / "spray_bottle" / "spray_bottle_import_bottle"
     meta = json.loads((folder / "meta.json").read_text())
     np.testing.assert_allclose(meta["bbox_max"][2], 0.1, atol=1e-6)  # source y (the long axis) is now up
-    main(["dataset", "ls", "mine"])
+    _ok(["dataset", "ls", "mine"])
     assert "spray_bottle_import_bottle" in capsys.readouterr().out
     sheet = tmp_path / "sheet.png"
-    main(["dataset", "show", "spray_bottle_import_bottle", "--name", "mine", "-o", str(sheet)])
+    _ok(["dataset", "show", "spray_bottle_import_bottle", "--name", "mine", "-o", str(sheet)])
     assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit) as info:
         main(["dataset", "show", "nope", "--name", "mine"])
