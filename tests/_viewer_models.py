@@ -5,6 +5,7 @@ brings capsules; a group-3 sphere that must not be drawn)."""
 from __future__ import annotations
 
 import mujoco
+
 from fcg.config import RobotConfig
 from fcg.robot.model import robot_spec
 

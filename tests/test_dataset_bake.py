@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+
 from fcg.config import CoacdConfig, DatasetConfig, SdfConfig
 from fcg.dataset_tools.bake import bake_dataset, import_files
 from fcg.dataset_tools.collision import check_batchable, load_collision

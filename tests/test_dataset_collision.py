@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import ConvexHull
+
 from fcg.config import CoacdConfig
 from fcg.dataset_tools.collision import (
     batchable_hulls,
@@ -18,7 +20,6 @@ from fcg.dataset_tools.collision import (
 )
 from fcg.dataset_tools.decompose import cache_key, decompose
 from fcg.errors import DatasetError
-from scipy.spatial import ConvexHull
 
 
 def _cube(centre, size=0.04):

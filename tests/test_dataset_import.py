@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+
 from fcg.dataset_tools.mesh_io import axes_rotation, choose_scale, import_mesh
 from fcg.errors import DatasetError
 

@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 import trimesh
+
 from fcg.dataset_tools.mass import mass_from_mesh, mass_from_sdf, mass_properties
 from fcg.dataset_tools.sdf import compute_sdf, grid_for_bounds, load_sdf, save_sdf
 

@@ -7,6 +7,7 @@ import hashlib
 import igl
 import numpy as np
 import pytest
+
 from fcg.dataset_tools.generators import CATEGORIES, GeneratedObject, generate
 from fcg.errors import DatasetError
 

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from fcg.dataset_tools.generators import CATEGORIES, generate
 from fcg.dataset_tools.grasps import (
     ConstraintGrasp,
@@ -23,7 +25,6 @@ from fcg.dataset_tools.grasps import (
 )
 from fcg.errors import DatasetError
 from fcg.robot import hand
-from scipy.spatial.transform import Rotation
 
 GOOD = {
     "explicit": {
@@ -236,6 +237,7 @@ def test_first_contact_picks_the_first_touching_value():
 def test_palm_gap_and_digit_clearance_against_an_analytic_sphere():
     """Hand frame = object frame shifted: a sphere of radius R centred 5 cm in front of the palm."""
     import trimesh
+
     from fcg.dataset_tools.grasps import _PALM_GRID, _capsule_clearance, _palm_gap, _Surface
 
     radius, centre = 0.03, np.array([0.0, 0.0, 0.05])

@@ -9,12 +9,13 @@ import mujoco
 import numpy as np
 import pytest
 from _viewer_models import ARM_JOINT, hand_model, scene_model
+from scipy.spatial.transform import Rotation
+
 from fcg.errors import RecordingError
 from fcg.record import EpisodeWriter, RecordingTruncatedWarning, read_episodes, read_recording
 from fcg.record.hand import MjHand
 from fcg.record.poses import compose, mat_to_quat, quat_conj, quat_mul, quat_rotate, relative
 from fcg.record.scene import scene_from_model
-from scipy.spatial.transform import Rotation
 
 META = {
     "run_id": "20261213-000000-000000-abcd",
@@ -323,6 +324,7 @@ def test_cut_in_the_trailing_magic_is_a_truncation(tmp_path):
 
 def test_capsule_mesh_is_a_closed_capsule():
     import trimesh
+
     from fcg.record.scene import capsule_mesh
 
     verts, faces = capsule_mesh(0.01, 0.03)

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
+
 from fcg.errors import DatasetError
 from fcg.robot import hand as robot_hand
 from fcg.viewer.annotate import AnnotateApp, list_instances, resolve_instance

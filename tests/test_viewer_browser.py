@@ -109,9 +109,10 @@ def _dismiss_notifications(page) -> None:
 def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
     import mujoco
     from _viewer_models import ARM_JOINT, scene_model
+    from test_record import META
+
     from fcg.record import EpisodeWriter
     from fcg.viewer.replay import ReplayApp
-    from test_record import META
 
     model = scene_model()
     data = mujoco.MjData(model)
@@ -165,9 +166,10 @@ def test_replay_page_renders_and_timeline_changes_frame(browser, tmp_path):
 
 
 def test_annotation_page_saves_a_grasp(browser, tmp_path):
+    from test_viewer_annotate import make_dataset
+
     from fcg.dataset_tools.grasps import load_grasps
     from fcg.viewer.annotate import AnnotateApp
-    from test_viewer_annotate import make_dataset
 
     app = AnnotateApp(make_dataset(tmp_path / "ds"), instance="mug_000", port=0)
     try:

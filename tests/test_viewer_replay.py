@@ -7,12 +7,13 @@ import time
 import numpy as np
 import pytest
 from _viewer_models import scene_model
+from test_record import META, _simulate
+
 from fcg.errors import RecordingError, RunError
 from fcg.record import EpisodeWriter
 from fcg.record.foxglove import signed_distance_colors
 from fcg.record.poses import compose
 from fcg.viewer.replay import ReplayApp, cursor_plot_data, plot_range, resolve_sources
-from test_record import META, _simulate
 
 
 def write_recording(path, episodes=((0, 8), (1, 6))):
