@@ -82,8 +82,9 @@ def settings(config: DatasetConfig) -> dict:
 
 
 def export_obj(mesh: trimesh.Trimesh) -> bytes:
+    bare = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)  # no name/metadata: export(read(x)) == x
     text = trimesh.exchange.obj.export_obj(
-        mesh, include_normals=False, include_color=False, include_texture=False, digits=8, header=None
+        bare, include_normals=False, include_color=False, include_texture=False, digits=8, header=None
     )
     return text.encode()
 
@@ -359,8 +360,11 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
 # --------------------------------------------------------------------------- imported instances
 
 
-def imported_key(visual_sha: str, split: str, config: DatasetConfig) -> str:
-    return _key("imported", visual_sha, split, source_hash(*STEP_MODULES["instance"]), settings(config))
+def imported_key(visual_sha: str, split: str, parts: dict, config: DatasetConfig) -> str:
+    """``parts`` count: an annotated opening (``*opening*``) changes how the hulls are merged."""
+    return _key(
+        "imported", visual_sha, split, parts, source_hash(*STEP_MODULES["instance"]), settings(config)
+    )
 
 
 def slug(text: str) -> str:
@@ -405,7 +409,11 @@ def import_files(
         }
         visual_sha = hashlib.sha256(export_obj(item.mesh)).hexdigest()
         full = write_instance(
-            root / category / name, item.mesh, meta, config, imported_key(visual_sha, split, config)
+            root / category / name,
+            item.mesh,
+            meta,
+            config,
+            imported_key(visual_sha, split, meta["parts"], config),
         )
         results.append(full)
     write_manifest(root, config.name, settings(config))
@@ -420,7 +428,7 @@ def rebake_imported(config: DatasetConfig) -> list[str]:
         meta = read_meta(folder)
         if meta.get("source") != "imported":
             continue
-        key = imported_key(sha256_path(folder / "visual.obj"), meta["split"], config)
+        key = imported_key(sha256_path(folder / "visual.obj"), meta["split"], meta.get("parts", {}), config)
         if not is_current(folder, key):
             keep = {
                 k: meta[k]

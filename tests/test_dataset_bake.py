@@ -241,3 +241,22 @@ def test_corrupt_meta_is_rebaked(baked):
     summary = bake_dataset(config)
     assert [b["id"] for b in summary["baked"]] == ["drill_000"]
     assert {p.instance for p in validate(root)[1]} <= {"drill_import_box_mm"}  # that one only lacks grasps
+
+
+def test_annotated_opening_on_an_import_is_used_by_the_next_bake(baked):
+    """An annotation tool may add parts to an imported instance's meta.json; the bake re-bakes it."""
+    from fcg.dataset_tools.bake import rebake_imported, refresh_manifest
+
+    config, root, _ = baked
+    folder = root / "drill" / "drill_import_box_mm"
+    if not folder.exists():
+        pytest.skip("needs the import test's instance")
+    meta = json.loads((folder / "meta.json").read_text())
+    meta["parts"] = {"handle_opening_center": [0.0, 0.0, 0.0]}
+    (folder / "meta.json").write_text(json.dumps(meta))
+    refresh_manifest(root)
+    assert rebake_imported(config) == ["drill_import_box_mm"]
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["parts"]["handle_opening_center"] == [0.0, 0.0, 0.0]
+    assert "handle_opening_center" in meta["collision"]["parts_inside_collision"]  # a solid box: covered
+    assert rebake_imported(config) == []
