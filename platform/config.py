@@ -506,11 +506,11 @@ def load_config(
         data = _merge(data, _parse_yaml(text, str(path)))
         source = str(path)
     _validate(data, source)  # report preset/file errors before blaming the overrides
-    for text in overrides:
+    for text in overrides:  # all applied before validating: their order must not matter
         path_parts, value = parse_override(text)
         _set_dotted(data, path_parts, value, Config)
-        source = f"--set {text}"
-        _validate(data, source)
+    if overrides:
+        source = " ".join(f"--set {text}" for text in overrides)
     return _validate(data, source)
 
 

@@ -143,3 +143,9 @@ def test_diff_configs_lists_changed_keys():
     changed = load_config("smoke", ["ppo.num_envs=128", "env.noise.enabled=false"])
     keys = {k for k, _, _ in diff_configs(base, changed)}
     assert keys == {"ppo.num_envs", "env.noise.enabled"}
+
+
+def test_override_order_does_not_matter():
+    a = load_config("smoke", ["dataset.train_per_category=5", "dataset.instances_per_category=6"])
+    b = load_config("smoke", ["dataset.instances_per_category=6", "dataset.train_per_category=5"])
+    assert a == b and a.dataset.train_per_category == 5
