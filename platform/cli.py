@@ -36,11 +36,13 @@ def _root(
 
 
 def _mount() -> None:
+    from fcg.env.cli import app as bench_app
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
     register_train(app)
+    app.add_typer(bench_app, name="bench", help="Measure speed: `fcg bench env`.")
 
 
 _mount()

@@ -76,23 +76,25 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
         body.add_site(name=f"tip_{name}", pos=[length, 0, 0.009])
         return body
 
-    # thumb sits under the palm's -y edge pointing along +z's opposite side, curling over the palm
-    thumb = palm.add_body(name="thumb_base", pos=[0.03, -0.05, 0.0], gravcomp=1.0)
-    thumb.add_joint(name="thumb_opp", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[1, 0, 0], range=[0, 1.5],
+    # thumb at the palm's rear edge pointing back (-x), curling down towards the fingers: the
+    # object can be pinched between the thumb and the four fingers
+    thumb = palm.add_body(name="thumb_base", pos=[-0.045, -0.02, 0.0], gravcomp=1.0)
+    thumb.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01], mass=0.01, contype=2, conaffinity=1)
+    thumb.add_joint(name="thumb_opp", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, 1.5],
                     damping=robot_cfg.hand_kv)  # fmt: skip
     tflex = thumb.add_body(name="thumb_link", gravcomp=1.0)
-    tflex.add_joint(name="thumb_flex", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0], range=[0, 1.5],
+    tflex.add_joint(name="thumb_flex", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], range=[0, 1.5],
                     damping=robot_cfg.hand_kv)  # fmt: skip
-    tflex.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0.06, 0, 0], size=[0.009], mass=0.03,
+    tflex.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, -0.06, 0, 0], size=[0.009], mass=0.03,
                    contype=2, conaffinity=1)  # fmt: skip
-    tflex.add_site(name="mid_thumb", pos=[0.03, 0, 0.009])
-    tflex.add_site(name="tip_thumb", pos=[0.06, 0, 0.009])
+    tflex.add_site(name="mid_thumb", pos=[-0.03, 0, 0.009])
+    tflex.add_site(name="tip_thumb", pos=[-0.06, 0, 0.009])
     finger("index", [0.045, -0.03, 0.0], ["index_j"], 0.08)
     finger("middle", [0.045, -0.01, 0.0], ["middle_j"], 0.085)
     finger("ring", [0.045, 0.01, 0.0], ["ring_j"], 0.08)
     finger("little", [0.045, 0.03, 0.0], ["little_j"], 0.07)
     spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1="little_j", name2="ring_j",
-                      data=[0, 1, 0, 0, 0] + [0] * 6)  # fmt: skip
+                      data=[0, 1, 0, 0, 0] + [0] * 7)  # fmt: skip
     for j in ("thumb_opp", "thumb_flex", "index_j", "middle_j", "ring_j"):
         spec.add_actuator(
             name=f"act_{j}", target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT,
@@ -112,3 +114,34 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
 
 
 NEUTRAL_ARM = np.array([0.45, 0.0, 0.25, 0.0, 0.0, np.pi])  # palm down (hand z pointing to the table)
+
+
+def convex_union_sdf(hulls: np.ndarray, voxel: float = 0.01, padding: float = 0.03):
+    """SDF grid of a union of convex hulls: max of face planes per hull (exact inside, a lower
+    bound outside), min over hulls. Returns ``(sdf, origin)``."""
+    lo = hulls.reshape(-1, 3).min(0) - padding
+    hi = hulls.reshape(-1, 3).max(0) + padding
+    n = np.ceil((hi - lo) / voxel).astype(int) + 1
+    axes = [lo[i] + voxel * np.arange(n[i]) for i in range(3)]
+    pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    per_hull = []
+    for h in hulls:
+        eq = ConvexHull(h).equations  # n . x + b <= 0 inside
+        per_hull.append((pts @ eq[:, :3].T + eq[:, 3]).max(1))
+    return np.min(per_hull, axis=0).reshape(n).astype(np.float32), lo
+
+
+def standin_instance(name: str, category: str, seed: int, half_extent, k: int = 2, v: int = 16):
+    """An ``fcg.env.env.Instance`` with a pre-grasp 7 cm above the object, palm down."""
+    from fcg.env.env import Instance
+
+    hulls = random_hulls(seed, k, v, half_extent)
+    centre = 0.5 * (hulls.reshape(-1, 3).min(0) + hulls.reshape(-1, 3).max(0))
+    hulls = (hulls - centre).astype(np.float32)  # object frame origin = bbox centre
+    sdf, origin = convex_union_sdf(hulls)
+    top = float(hulls[..., 2].max())
+    hand_pos = [0.0, 0.0, top + 0.07]
+    palm_down = [0.0, 1.0, 0.0, 0.0]  # pi about x: hand z points down
+    explicit = np.array(hand_pos + palm_down + [0.3] * 5, np.float32)
+    constraint = np.array([0.125, 0.03, top + 0.07 - 0.009] + palm_down, np.float32)
+    return Instance(name, category, hulls, sdf, origin, 0.01, explicit, constraint)

@@ -1,0 +1,673 @@
+"""The batched MJX env: every env its own object instance, the paper's observation, reward,
+initial states, termination and curriculum stages (SPEC.md; docs/env.md).
+
+``env = Env(config, instances, num_envs)``; ``state = env.reset(rng)``;
+``state = env.step(state, action)`` with ``action [num_envs, 11]`` in [-1, 1]. Both are pure and
+jit-able (``jax.jit(env.step)``). Done envs are reset inside ``step`` with a fresh draw of instance,
+mass, rotation, placement and hand pose: never a cached first state.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from fcg.config import CATEGORIES, Config
+from fcg.env import observations as O
+from fcg.env import rewards as R
+from fcg.env.batching import instance_model, stack_models, with_object_mass
+from fcg.env.math import (
+    axis_angle_to_quat,
+    euler_to_quat,
+    point_to_frame,
+    pose_in_frame,
+    quat_conj,
+    quat_distance,
+    quat_mul,
+    quat_normalize,
+    quat_rotate,
+    quat_to_rotvec,
+    yaw_quat,
+)
+from fcg.env.sdf import SdfBank, sdf_query, stack_sdfs
+from fcg.errors import DatasetError, FcgError
+from mujoco import mjx
+from mujoco.mjx._src import support as mjx_support
+
+FINGERS = ("thumb", "index", "middle", "ring", "little")
+PLACEMENTS = ("near", "far", "full")
+NEAR_OFFSET = 0.05  # m: stage "near", object this far beyond the target grasp (paper: 5 cm)
+FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform
+DROP_CLEARANCE = 0.002  # m: objects start this far above the table
+HAND_CANDIDATES = 6  # random arm configurations tried per reset for the "random 6D hand pose"
+PLACE_CANDIDATES = 12  # object positions tried per reset for the >= 75 % workspace rule
+MAX_QVEL = 1e3  # |qvel| beyond this is an exploding state (reset and counted as nan_reset)
+
+
+# ----------------------------------------------------------------------------- instances
+
+
+@dataclasses.dataclass(frozen=True)
+class Instance:
+    """One object instance as the env needs it (all in the object frame)."""
+
+    name: str
+    category: str
+    hulls: np.ndarray  # [K, V, 3]
+    sdf: np.ndarray  # [nx, ny, nz], negative inside
+    sdf_origin: np.ndarray  # [3]
+    sdf_voxel: float
+    grasp_explicit: np.ndarray | None  # [12] hand_pos (3), hand_quat (4), joints (5)
+    grasp_constraint: np.ndarray | None  # [7] index_tip (3), hand_quat (4)
+
+
+def _grasp_arrays(grasps: dict, where: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The explicit ``[12]`` and constraint ``[7]`` targets; a kind the file lacks is None."""
+    if not isinstance(grasps, dict) or not ({"explicit", "constraint"} & set(grasps)):
+        raise DatasetError(f"{where}: expected 'explicit' and/or 'constraint' grasps (docs/architecture.md)")
+    fields = {"explicit": (("hand_pos", 3), ("hand_quat", 4), ("joints", 5)),
+              "constraint": (("index_tip", 3), ("hand_quat", 4))}  # fmt: skip
+    out = []
+    for kind, parts in fields.items():
+        if kind not in grasps:
+            out.append(None)
+            continue
+        try:
+            vec = [np.asarray(grasps[kind][name], np.float32).reshape(size) for name, size in parts]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DatasetError(f"{where}: bad '{kind}' grasp ({exc!r}); see docs/architecture.md") from None
+        out.append(np.concatenate(vec))
+    return out[0], out[1]
+
+
+def load_instance(folder: str | Path) -> Instance:
+    """Read ``collision.npz``, ``sdf.npz``, ``meta.json`` and ``grasps.json`` of one instance."""
+    folder = Path(folder)
+    try:
+        meta = json.loads((folder / "meta.json").read_text())
+        grasps = json.loads((folder / "grasps.json").read_text())
+        with np.load(folder / "collision.npz") as z:
+            hulls = np.asarray(z["hulls"], dtype=np.float32)
+        with np.load(folder / "sdf.npz") as z:
+            sdf, origin, voxel = (
+                np.asarray(z["sdf"], np.float32),
+                np.asarray(z["origin"]),
+                float(z["voxel_size"]),
+            )
+    except (OSError, KeyError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{folder}: cannot read instance: {exc}") from None
+    if hulls.ndim != 3 or hulls.shape[-1] != 3:
+        raise DatasetError(f"{folder / 'collision.npz'}: hulls must be [K, V, 3], got {hulls.shape}")
+    category = meta.get("category")
+    if category not in CATEGORIES:
+        raise DatasetError(f"{folder / 'meta.json'}: category {category!r} is not one of {CATEGORIES}")
+    explicit, constraint = _grasp_arrays(grasps, str(folder / "grasps.json"))
+    return Instance(folder.name, category, hulls, sdf, origin.reshape(3), voxel, explicit, constraint)
+
+
+def load_split(root: str | Path, split: str, categories=CATEGORIES) -> list[Instance]:
+    """All instances of ``split`` ('train', 'test' or 'all') under ``root/<category>/<instance>``."""
+    root = Path(root)
+    out = []
+    for meta_path in sorted(root.glob("*/*/meta.json")):
+        meta = json.loads(meta_path.read_text())
+        if meta.get("category") in categories and (split == "all" or meta.get("split") == split):
+            out.append(load_instance(meta_path.parent))
+    if not out:
+        raise DatasetError(f"{root}: no instances of split '{split}' for categories {list(categories)}")
+    return out
+
+
+# ----------------------------------------------------------------------------- state
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class State:
+    """Batched env state; every array has a leading ``num_envs`` axis."""
+
+    data: mjx.Data
+    obs: jnp.ndarray
+    privileged_obs: jnp.ndarray
+    reward: jnp.ndarray
+    done: jnp.ndarray
+    metrics: dict[str, jnp.ndarray]
+    info: dict[str, Any]
+
+    def replace(self, **kw) -> State:
+        return dataclasses.replace(self, **kw)
+
+
+# ----------------------------------------------------------------------------- env
+
+
+def _apply_physics_options(spec: mujoco.MjSpec, cfg: Config) -> None:
+    """Physics settings are the env's (EnvConfig), whatever the scene builder left in the spec."""
+    e = cfg.env
+    opt = spec.option
+    opt.timestep = e.control_dt / e.substeps
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = e.solver_iterations
+    opt.ls_iterations = e.ls_iterations
+    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    for name, value in (("max_geom_pairs", e.max_geom_pairs), ("max_contact_points", e.max_contact_points)):
+        if value >= 0:
+            spec.add_numeric(name=name, data=[value])
+
+
+class Env:
+    """The batched env over ``instances`` (all share K hulls of V vertices)."""
+
+    def __init__(self, config: Config, instances: list[Instance], num_envs: int, scene_fn=None):
+        if scene_fn is None:
+            from fcg.robot.scene import build_scene as scene_fn
+        self.cfg = config
+        self.num_envs = int(num_envs)
+        self.representation = config.env.representation
+        self.instances = list(instances)
+        names = [f"{i.category}/{i.name}" for i in instances]
+        models = []
+        for inst in instances:
+            spec = scene_fn(inst.hulls, config.robot)
+            _apply_physics_options(spec, config)
+            models.append(spec.compile())
+        self.mj_model = models[0]
+        self.model, self.model_axes, self.varying_fields = stack_models(models, names)
+        self._index_model(self.mj_model)
+        self._instance_arrays(instances)
+        self._stage_arrays(config)
+        self.j_max = 0.15 * self._max_jacobian_det(self.mj_model)
+        self.hold_d_max = self._hold_d_max(self.mj_model)
+        self.obs_size = O.obs_size(self.representation, len(CATEGORIES))
+        self.privileged_obs_size = self.obs_size + 8
+        self.action_size = 11
+        self._data0 = mjx.make_data(self.mj_model)
+
+    # ---------------------------------------------------------------- model bookkeeping
+
+    def _index_model(self, m: mujoco.MjModel) -> None:
+        def ident(kind, name):
+            i = mujoco.mj_name2id(m, kind, name)
+            if i < 0:
+                raise FcgError(f"scene: no {kind.name.removeprefix('mjOBJ_').lower()} named '{name}'")
+            return i
+
+        self.object_body = ident(mujoco.mjtObj.mjOBJ_BODY, "object")
+        free = ident(mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+        self.object_qpos = int(m.jnt_qposadr[free])
+        self.object_dof = int(m.jnt_dofadr[free])
+        self.hand_site = ident(mujoco.mjtObj.mjOBJ_SITE, "hand")
+        self.hand_body = int(m.site_bodyid[self.hand_site])
+        self.tip_sites = np.array([ident(mujoco.mjtObj.mjOBJ_SITE, f"tip_{f}") for f in FINGERS])
+        self.mid_sites = np.array([ident(mujoco.mjtObj.mjOBJ_SITE, f"mid_{f}") for f in FINGERS])
+        # the arm: every hinge/slide joint on the chain from the world to the hand site's body
+        chain, body = [], self.hand_body
+        while body > 0:
+            chain.append(body)
+            body = int(m.body_parentid[body])
+        arm = [
+            j
+            for b in reversed(chain)
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])
+            if int(m.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        ]
+        if len(arm) != 6:
+            raise FcgError(f"scene: the hand's kinematic chain has {len(arm)} arm joints, expected 6")
+        self.arm_joints = np.array(arm)
+        self.arm_qpos = m.jnt_qposadr[self.arm_joints]
+        self.arm_dof = m.jnt_dofadr[self.arm_joints]
+        self.arm_range = m.jnt_range[self.arm_joints].astype(np.float32)
+        joint_act = {
+            int(m.actuator_trnid[a, 0]): a
+            for a in range(m.nu)
+            if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+        }
+        missing = [int(j) for j in arm if int(j) not in joint_act]
+        if missing:
+            raise FcgError(f"scene: arm joints {missing} have no joint actuator")
+        self.arm_act = np.array([joint_act[int(j)] for j in arm])
+        self.hand_act = np.array([a for a in range(m.nu) if a not in set(self.arm_act.tolist())])
+        if len(self.hand_act) != 5:
+            raise FcgError(f"scene: expected 5 hand actuators, found {len(self.hand_act)}")
+        self.hand_qpos = m.jnt_qposadr[m.actuator_trnid[self.hand_act, 0]]
+        self.hand_ctrl_range = m.actuator_ctrlrange[self.hand_act].astype(np.float32)
+        key = next(
+            (k for k in ("neutral", "home") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, k) >= 0), None
+        )
+        qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, key)] if key else m.qpos0
+        self.neutral_arm = np.asarray(qpos[self.arm_qpos], dtype=np.float32)
+        self.table_height = float(self.cfg.robot.table_height)
+        self.base_pos = np.asarray(self.cfg.robot.base_pos, dtype=np.float32)
+
+    def _instance_arrays(self, instances: list[Instance]) -> None:
+        shapes = {i.hulls.shape for i in instances}
+        if len(shapes) != 1:
+            raise DatasetError(f"instances differ in hull array shape: {sorted(shapes)}")
+        self.vertices = jnp.asarray(np.stack([i.hulls.reshape(-1, 3) for i in instances]))
+        self.bbox_min = jnp.min(self.vertices, axis=1)
+        self.bbox_max = jnp.max(self.vertices, axis=1)
+        self.sdf: SdfBank = stack_sdfs(
+            [i.sdf for i in instances], [i.sdf_origin for i in instances], [i.sdf_voxel for i in instances],
+            [f"{i.category}/{i.name}" for i in instances],
+        )  # fmt: skip
+        self.category_of = jnp.asarray([CATEGORIES.index(i.category) for i in instances], jnp.int32)
+        explicit = self.representation == "explicit"
+        targets = [i.grasp_explicit if explicit else i.grasp_constraint for i in instances]
+        lacking = [f"{i.category}/{i.name}" for i, t in zip(instances, targets, strict=True) if t is None]
+        if lacking:
+            raise DatasetError(f"grasps.json of {', '.join(lacking)}: no '{self.representation}' grasp")
+        self.targets = jnp.asarray(np.stack(targets))
+        mass = self.cfg.env.mass
+        self.mass_mean = jnp.asarray([mass.mean[c] for c in CATEGORIES], jnp.float32)
+        self.mass_std = jnp.asarray([mass.std[c] for c in CATEGORIES], jnp.float32)
+        self.num_instances = len(instances)
+
+    def _stage_arrays(self, cfg: Config) -> None:
+        stages = cfg.curriculum.stages
+        self.terms = R.terms_for(self.representation)
+        base_off = R.expand_disabled(cfg.reward.disabled)
+        mask = []
+        for s in stages:
+            off = base_off | R.expand_disabled(s.disabled_terms)
+            mask.append([0.0 if t in off else 1.0 for t in self.terms])
+        self.stage_enabled = jnp.asarray(mask, jnp.float32)  # [S, T]
+        self.stage_placement = jnp.asarray([PLACEMENTS.index(s.placement) for s in stages], jnp.int32)
+        self.stage_lift = jnp.asarray([s.lift_required for s in stages])
+        self.num_stages = len(stages)
+        self.initial_stage = 0 if cfg.curriculum.enabled else self.num_stages - 1
+
+    def _max_jacobian_det(self, m: mujoco.MjModel, samples: int = 2000) -> float:
+        """Largest |det J| (6x6 hand-site Jacobian over the arm dofs) seen over random arm poses."""
+        rng = np.random.default_rng(0)
+        d = mujoco.MjData(m)
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        best = 0.0
+        lo, hi = self.arm_range[:, 0], self.arm_range[:, 1]
+        for _ in range(samples):
+            d.qpos[:] = m.qpos0
+            d.qpos[self.arm_qpos] = rng.uniform(lo, hi)
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_jacSite(m, d, jacp, jacr, self.hand_site)
+            jac = np.vstack([jacp[:, self.arm_dof], jacr[:, self.arm_dof]])
+            best = max(best, abs(float(np.linalg.det(jac))))
+        return best
+
+    def _hold_d_max(self, m: mujoco.MjModel) -> jnp.ndarray:
+        """d_k_max of r_hold: hold-point clearance to the fingers at the open hand, where the
+        thumb-middle segments are longest (closing only brings the points closer to the fingers)."""
+        d = mujoco.MjData(m)
+        d.qpos[:] = m.qpos0
+        d.qpos[self.hand_qpos] = self.hand_ctrl_range[:, 0]
+        mujoco.mj_kinematics(m, d)
+        radius = self._finger_radius(m)
+        thumb, middle = FINGERS.index("thumb"), FINGERS.index("middle")
+        clear = R.hold_point_clearance(
+            jnp.asarray(d.site_xpos[self.tip_sites[thumb]]),
+            jnp.asarray(d.site_xpos[self.tip_sites[middle]]),
+            jnp.asarray(d.site_xpos[self.mid_sites[middle]]),
+            radius,
+        )
+        return jnp.maximum(clear, 1e-3)
+
+    def _finger_radius(self, m: mujoco.MjModel) -> float:
+        body = int(m.site_bodyid[self.tip_sites[FINGERS.index("middle")]])
+        round_types = {
+            int(t)
+            for t in (
+                mujoco.mjtGeom.mjGEOM_CAPSULE,
+                mujoco.mjtGeom.mjGEOM_SPHERE,
+                mujoco.mjtGeom.mjGEOM_CYLINDER,
+            )
+        }
+        radii = [
+            m.geom_size[g, 0]
+            for g in range(m.ngeom)
+            if m.geom_bodyid[g] == body and int(m.geom_type[g]) in round_types
+        ]
+        return float(min(radii)) if radii else 0.0
+
+    # ---------------------------------------------------------------- per-env pieces
+
+    def _model_of(self, instance, mass) -> mjx.Model:
+        model = instance_model(self.model, self.model_axes, instance)
+        return with_object_mass(model, self.object_body, self.object_dof, mass)
+
+    def _hand_pose(self, d: mjx.Data):
+        return d.site_xpos[self.hand_site], quat_mul(d.xquat[self.hand_body], self._site_quat())
+
+    def _site_quat(self):
+        return jnp.asarray(self.mj_model.site_quat[self.hand_site], jnp.float32)
+
+    def _quantities(self, model: mjx.Model, d: mjx.Data, info: dict) -> dict:
+        """Everything obs, reward and termination need, from a data whose kinematics are current."""
+        inst = info["instance_id"]
+        hand_pos, hand_quat = self._hand_pose(d)
+        obj_pos = d.xpos[self.object_body]
+        obj_quat = d.xquat[self.object_body]
+        tips = d.site_xpos[self.tip_sites]
+        mids = d.site_xpos[self.mid_sites]
+        points = jnp.concatenate([tips, mids])
+        point_sdf = sdf_query(self.sdf, inst, point_to_frame(obj_pos, obj_quat, points))
+        thumb, middle, index = FINGERS.index("thumb"), FINGERS.index("middle"), FINGERS.index("index")
+        hold = R.hold_points(tips[thumb], tips[middle], mids[middle])
+        hold_sdf = sdf_query(self.sdf, inst, point_to_frame(obj_pos, obj_quat, hold))
+        hand_pos_o, hand_quat_o = pose_in_frame(obj_pos, obj_quat, hand_pos, hand_quat)
+        joints = d.qpos[self.hand_qpos]
+        target = self.targets[inst]
+        dhr = quat_distance(hand_quat_o, target[3:7])
+        if self.representation == "explicit":
+            dpos = jnp.linalg.norm(hand_pos_o - target[:3])
+            dhj = jnp.mean(jnp.abs(joints - target[7:12]))
+        else:
+            dpos = jnp.linalg.norm(point_to_frame(obj_pos, obj_quat, tips[index]) - target[:3])
+            dhj = jnp.zeros(())
+        verts_z = obj_pos[2] + quat_rotate(obj_quat, self.vertices[inst])[:, 2]
+        clearance = jnp.min(verts_z) - self.table_height
+        away = obj_pos[:2] - self.base_pos[:2]
+        nominal = yaw_quat(jnp.arctan2(away[1], away[0]))
+        jacp, jacr = mjx_support.jac(model, d, hand_pos, self.hand_body)
+        jac = jnp.concatenate([jacp[self.arm_dof].T, jacr[self.arm_dof].T])
+        return {
+            "hand_pos": hand_pos,
+            "hand_quat": hand_quat,
+            "joints": joints,
+            "obj_pos": obj_pos,
+            "obj_quat": obj_quat,
+            "point_sdf": point_sdf,
+            "hold_sdf": hold_sdf,
+            "dpos": dpos,
+            "dhr": dhr,
+            "dhj": dhj,
+            "dor": quat_distance(obj_quat, nominal),
+            "clearance": clearance,
+            "jac_det": jnp.linalg.det(jac),
+        }
+
+    def _observe(self, rng, q: dict, d: mjx.Data, info: dict):
+        inst = info["instance_id"]
+        x = O.ObsInputs(
+            hand_pos=q["hand_pos"],
+            hand_quat=q["hand_quat"],
+            hand_joints=q["joints"],
+            obj_pos=q["obj_pos"],
+            obj_quat=q["obj_quat"],
+            bbox_min=self.bbox_min[inst],
+            bbox_max=self.bbox_max[inst],
+            point_sdf=q["point_sdf"],
+            category=jax.nn.one_hot(info["category"], len(CATEGORIES)),
+            target=self.targets[inst],
+        )
+        obs, clean = O.observe(rng, x, self.cfg.env.noise)
+        obj_vel = d.qvel[self.object_dof : self.object_dof + 6]
+        privileged = jnp.concatenate([clean, obj_vel, info["mass"][None], q["clearance"][None]])
+        return obs, privileged
+
+    def _prev(self, q: dict) -> dict:
+        return {k: q[k] for k in ("dpos", "dhr", "dhj", "dor", "hold_sdf")}
+
+    def _rewards(self, prev: dict, q: dict, info: dict):
+        r, dt = self.cfg.reward, self.cfg.env.control_dt
+        hp_prox = self.cfg.robot.hand_length
+        stage = info["stage"]
+        terms = {}
+        if self.representation == "explicit":
+            terms["r_hp"] = R.r_hp(prev["dpos"], q["dpos"], r.v_hand_linear, dt)
+            terms["r_hr"] = R.r_hr(prev["dhr"], q["dhr"], r.v_hand_angular, dt)
+            lam = R.lam(q["dpos"], q["dhr"], hp_prox, r.hr_prox)
+            terms["r_hj"] = lam * R.r_hj(prev["dhj"], q["dhj"], r.v_finger, dt)
+            success = R.r_T_explicit(
+                q["dpos"], q["dhr"], q["dhj"], r.threshold_position, r.threshold_rotation, r.threshold_joints
+            )
+        else:
+            terms["r_ip"] = R.r_ip(prev["dpos"], q["dpos"], r.v_hand_linear, r.v_fingertip_rel, dt)
+            terms["r_hr"] = R.r_hr(prev["dhr"], q["dhr"], r.v_hand_angular, dt)
+            terms["r_lift"] = R.r_lift(q["clearance"], r.lift_offset)
+            success = R.r_T_constraint(
+                q["dpos"], q["dhr"], q["clearance"], self.stage_lift[stage],
+                r.threshold_position, r.threshold_rotation, r.lift_offset,
+            )  # fmt: skip
+        terms["r_reach"] = R.r_reach(prev["hold_sdf"], q["hold_sdf"], r.v_hand_linear * dt)
+        terms["r_hold"] = R.r_hold(q["hold_sdf"], r.hold_rho, self.hold_d_max)
+        terms["r_orient"] = R.r_orient(prev["dor"], q["dor"])
+        terms["r_MP"] = R.r_MP(q["jac_det"], self.j_max)
+        terms["r_T"] = success
+        enabled = {t: self.stage_enabled[stage, i] for i, t in enumerate(self.terms)}
+        total, contributions = R.combine(terms, r.scales, enabled)
+        return total, contributions, success > 0
+
+    # ---------------------------------------------------------------- resets
+
+    def _sample_object_pose(self, rng, inst, placement, hand_pos):
+        """Object pose for the stage's placement (see docs/env.md)."""
+        init = self.cfg.env.init
+        k_rot, k_yaw, k_xy, k_far = jax.random.split(rng, 4)
+        # full: 20/40/40 upright / on its left side (+y down) / on its right side (+y up)
+        side = jax.random.choice(k_rot, 3, p=jnp.array([init.p_upright, init.p_left, init.p_right]))
+        roll = jnp.array([0.0, -math.pi / 2, math.pi / 2])[side]
+        base = axis_angle_to_quat(jnp.array([1.0, 0.0, 0.0]) * roll)
+        yaw = jax.random.uniform(k_yaw, (), minval=-math.pi, maxval=math.pi)
+        q_full = quat_mul(yaw_quat(yaw), base)
+        verts = self.vertices[inst]
+        xy_full = self._workspace_xy(k_xy, quat_rotate(q_full[None], verts), init)
+        # near / far: upright, x pointing away from the robot base, target grasp next to the hand
+        radial = hand_pos[:2] - self.base_pos[:2]
+        radial = radial / jnp.maximum(jnp.linalg.norm(radial), 1e-6)
+        q_nom = yaw_quat(jnp.arctan2(radial[1], radial[0]))
+        offset = jnp.where(
+            placement == 0,
+            NEAR_OFFSET,
+            jax.random.uniform(k_far, (), minval=FAR_OFFSET[0], maxval=FAR_OFFSET[1]),
+        )
+        grasp_world = quat_rotate(q_nom, self.targets[inst][:3])  # grasp point relative to the object
+        xy_nom = hand_pos[:2] - grasp_world[:2] + offset * radial
+        quat = jnp.where(placement == 2, q_full, q_nom)
+        xy = jnp.where(placement == 2, xy_full, xy_nom)
+        z = self.table_height - jnp.min(quat_rotate(quat[None], verts)[:, 2]) + DROP_CLEARANCE
+        side = jnp.where(placement == 2, side, 0)
+        return jnp.array([xy[0], xy[1], z]), quat, side
+
+    def _workspace_xy(self, rng, verts_rotated, init):
+        """Uniform position with >= min_bbox_in_workspace of the footprint inside the workspace
+        (rejection over PLACE_CANDIDATES draws; the workspace centre if none passes)."""
+        lo_ws, hi_ws = jnp.asarray(init.workspace_min), jnp.asarray(init.workspace_max)
+        lo_b, hi_b = jnp.min(verts_rotated[:, :2], axis=0), jnp.max(verts_rotated[:, :2], axis=0)
+        size = jnp.maximum(hi_b - lo_b, 1e-6)
+        cand = jax.random.uniform(rng, (PLACE_CANDIDATES, 2), minval=lo_ws - hi_b, maxval=hi_ws - lo_b)
+        overlap = jnp.clip(jnp.minimum(cand + hi_b, hi_ws) - jnp.maximum(cand + lo_b, lo_ws), 0.0, None)
+        frac = jnp.prod(overlap / size, axis=-1)
+        ok = frac >= init.min_bbox_in_workspace
+        first = jnp.argmax(ok)
+        centre = 0.5 * (lo_ws + hi_ws) - 0.5 * (lo_b + hi_b)
+        return jnp.where(ok[first], cand[first], centre)
+
+    def _sample_arm(self, rng, model, d0, placement):
+        """Neutral arm for near/far; for full a random arm pose with the hand above the table."""
+        init = self.cfg.env.init
+        lo, hi = jnp.asarray(self.arm_range[:, 0]), jnp.asarray(self.arm_range[:, 1])
+        neutral = jnp.asarray(self.neutral_arm)
+        spread = 0.15 * (hi - lo)
+        cand = jnp.clip(
+            neutral + jax.random.uniform(rng, (HAND_CANDIDATES, 6), minval=-1.0, maxval=1.0) * spread, lo, hi
+        )
+
+        def hand_ok(q):
+            d = mjx.kinematics(model, d0.replace(qpos=d0.qpos.at[self.arm_qpos].set(q)))
+            z = d.site_xpos[self.hand_site, 2] - self.table_height
+            tips_z = d.site_xpos[self.tip_sites, 2] - self.table_height
+            return (z >= init.hand_height[0]) & (z <= init.hand_height[1]) & jnp.all(tips_z > 0.05)
+
+        ok = jax.vmap(hand_ok)(cand)
+        first = jnp.argmax(ok)
+        random_q = jnp.where(ok[first], cand[first], neutral)
+        return jnp.where(placement == 2, random_q, neutral)
+
+    def _reset_one(self, rng, stage):
+        k_inst, k_mass, k_arm, k_obj, k_obs, k_next = jax.random.split(rng, 6)
+        inst = jax.random.randint(k_inst, (), 0, self.num_instances)
+        cat = self.category_of[inst]
+        clip = self.cfg.env.mass.clip_sigma
+        mass = self.mass_mean[cat] + self.mass_std[cat] * jnp.clip(jax.random.normal(k_mass), -clip, clip)
+        model = self._model_of(inst, mass)
+        placement = self.stage_placement[stage]
+        d0 = self._data0
+        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[self.hand_qpos].set(jnp.asarray(self.hand_ctrl_range[:, 0]))
+        arm_q = self._sample_arm(k_arm, model, d0.replace(qpos=qpos), placement)
+        qpos = qpos.at[self.arm_qpos].set(arm_q)
+        dk = mjx.kinematics(model, d0.replace(qpos=qpos))
+        hand_pos = dk.site_xpos[self.hand_site]
+        obj_pos, obj_quat, side = self._sample_object_pose(k_obj, inst, placement, hand_pos)
+        qpos = qpos.at[self.object_qpos : self.object_qpos + 3].set(obj_pos)
+        qpos = qpos.at[self.object_qpos + 3 : self.object_qpos + 7].set(obj_quat)
+        ctrl = jnp.zeros(self.mj_model.nu).at[self.arm_act].set(arm_q)
+        ctrl = ctrl.at[self.hand_act].set(jnp.asarray(self.hand_ctrl_range[:, 0]))
+        # kinematics only: the next mjx.step runs the full forward pass (collisions) itself
+        d = mjx.com_pos(model, mjx.kinematics(model, d0.replace(qpos=qpos, ctrl=ctrl)))
+        info = {
+            "rng": k_next,
+            "instance_id": inst,
+            "category": cat,
+            "stage": stage,
+            "step": jnp.zeros((), jnp.int32),
+            "mass": mass,
+            "finger_target": ctrl[self.hand_act],
+            "truncated": jnp.zeros((), bool),
+            "init_side": side,  # 0 upright, 1 on its left side, 2 on its right side
+        }
+        q = self._quantities(model, d, info)
+        info["prev"] = self._prev(q)
+        obs, privileged = self._observe(k_obs, q, d, info)
+        return d, obs, privileged, info
+
+    # ---------------------------------------------------------------- public API
+
+    def reset(self, rng: jax.Array, stage: int | jnp.ndarray | None = None) -> State:
+        """Fresh episodes for all envs; ``stage`` (int or ``[num_envs]``) defaults to the
+        curriculum's first stage (the last one when the curriculum is disabled)."""
+        stage = self.initial_stage if stage is None else stage
+        stages = jnp.broadcast_to(jnp.asarray(stage, jnp.int32), (self.num_envs,))
+        keys = jax.random.split(rng, self.num_envs)
+        d, obs, privileged, info = jax.vmap(self._reset_one)(keys, stages)
+        info["final_obs"] = obs
+        info["final_privileged_obs"] = privileged
+        info["final_instance_id"] = info["instance_id"]
+        zeros = jnp.zeros(self.num_envs)
+        metrics = {f"reward/{t}": zeros for t in self.terms}
+        for name in ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda"):
+            metrics[name] = zeros
+        return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
+
+    def _ik(self, model, d, target_pos, target_quat):
+        """Damped least-squares IK of the hand site over the 6 arm joints, from the current pose."""
+        damping = self.cfg.robot.ik_damping
+        q = d.qpos
+        dk = d
+        for it in range(self.cfg.robot.ik_iterations):
+            if it:
+                dk = mjx.com_pos(model, mjx.kinematics(model, d.replace(qpos=q)))
+            pos, quat = self._hand_pose(dk)
+            err = jnp.concatenate([target_pos - pos, quat_to_rotvec(quat_mul(target_quat, quat_conj(quat)))])
+            jacp, jacr = mjx_support.jac(model, dk, pos, self.hand_body)
+            jac = jnp.concatenate([jacp[self.arm_dof].T, jacr[self.arm_dof].T])
+            dq = jac.T @ jnp.linalg.solve(jac @ jac.T + damping**2 * jnp.eye(6), err)
+            q = q.at[self.arm_qpos].add(dq)
+        return jnp.clip(q[self.arm_qpos], self.arm_range[:, 0], self.arm_range[:, 1])
+
+    def _off_table(self, obj_pos):
+        """Centre beyond the table's extent (when the robot config has one: a plane table is
+        infinite in MuJoCo, so leaving it sideways is only seen here)."""
+        lo, hi = getattr(self.cfg.robot, "table_min", None), getattr(self.cfg.robot, "table_max", None)
+        if lo is None or hi is None:
+            return jnp.zeros((), bool)
+        return jnp.any(obj_pos[:2] < jnp.asarray(lo)) | jnp.any(obj_pos[:2] > jnp.asarray(hi))
+
+    def _step_one(self, d, info, action):
+        r = self.cfg.reward
+        dt = self.cfg.env.control_dt
+        model = self._model_of(info["instance_id"], info["mass"])
+        action = jnp.clip(action, -1.0, 1.0)
+        hand_pos, hand_quat = self._hand_pose(d)
+        target_pos = hand_pos + action[:3] * r.v_hand_linear * dt
+        target_quat = quat_normalize(quat_mul(euler_to_quat(action[3:6] * r.v_hand_angular * dt), hand_quat))
+        arm_q = self._ik(model, d, target_pos, target_quat)
+        fingers = jnp.clip(
+            info["finger_target"] + action[6:11] * r.v_finger * dt,
+            self.hand_ctrl_range[:, 0],
+            self.hand_ctrl_range[:, 1],
+        )
+        ctrl = d.ctrl.at[self.arm_act].set(arm_q).at[self.hand_act].set(fingers)
+        d = d.replace(ctrl=ctrl)
+        d = jax.lax.fori_loop(0, self.cfg.env.substeps, lambda _, x: mjx.step(model, x), d)
+        d = mjx.com_pos(model, mjx.kinematics(model, d))  # positions-derived fields of the new state
+        info = {**info, "finger_target": fingers, "step": info["step"] + 1}
+        q = self._quantities(model, d, info)
+        total, contributions, success = self._rewards(info["prev"], q, info)
+        bad = ~(
+            jnp.all(jnp.isfinite(d.qpos))
+            & jnp.all(jnp.isfinite(d.qvel))
+            & jnp.all(jnp.abs(d.qvel) < MAX_QVEL)
+        )
+        fell = (q["obj_pos"][2] < self.table_height + self.cfg.env.fall_height) | self._off_table(
+            q["obj_pos"]
+        )
+        timeout = info["step"] >= self.cfg.env.episode_steps
+        success = success & ~bad
+        fell = fell & ~bad
+        done = success | fell | timeout | bad
+        truncated = timeout & ~(success | fell | bad)
+        k_obs, k_reset, k_next = jax.random.split(info["rng"], 3)
+        obs, privileged = self._observe(k_obs, q, d, info)
+        safe = lambda x: jnp.where(bad, 0.0, x)  # noqa: E731 (no NaN leaks into the learner)
+        metrics = {f"reward/{t}": safe(v) for t, v in contributions.items()}
+        metrics.update(
+            success=success.astype(jnp.float32),
+            fell=fell.astype(jnp.float32),
+            timeout=truncated.astype(jnp.float32),
+            nan_reset=bad.astype(jnp.float32),
+            episode_done=done.astype(jnp.float32),
+            **{"lambda": safe(R.lam(q["dpos"], q["dhr"], self.cfg.robot.hand_length, r.hr_prox))},
+        )
+        info = {**info, "prev": self._prev(q), "rng": k_next, "truncated": truncated}
+        # auto-reset: a fresh draw for done envs (the step's own obs is kept as final_obs)
+        d_new, obs_new, priv_new, info_new = self._reset_one(k_reset, info["stage"])
+        pick = lambda new, old: jnp.where(done, new, old)  # noqa: E731
+        d_out = jax.tree_util.tree_map(pick, d_new, d)
+        info_out = jax.tree_util.tree_map(pick, info_new, {k: info[k] for k in info_new})
+        info_out["truncated"] = truncated
+        info_out["final_instance_id"] = info["instance_id"]
+        info_out["final_obs"] = jnp.where(bad, 0.0, obs)
+        info_out["final_privileged_obs"] = jnp.where(bad, 0.0, privileged)
+        return d_out, pick(obs_new, obs), pick(priv_new, privileged), safe(total), done, metrics, info_out
+
+    def step(self, state: State, action: jnp.ndarray) -> State:
+        """One control step for every env (physics substeps, IK, obs, reward, auto-reset)."""
+        info = {k: v for k, v in state.info.items() if not k.startswith("final_")}
+        d, obs, privileged, reward, done, metrics, info = jax.vmap(self._step_one)(state.data, info, action)
+        return State(d, obs, privileged, reward, done, metrics, info)
+
+    # ---------------------------------------------------------------- curriculum helpers
+
+    def set_stage(self, state: State, stage: int | jnp.ndarray) -> State:
+        """Switch the curriculum stage (int or per env); it applies from each env's next reset,
+        and immediately to reward switches and the success criterion."""
+        stages = jnp.broadcast_to(jnp.asarray(stage, jnp.int32), (self.num_envs,))
+        return state.replace(info={**state.info, "stage": stages})
+
+    def episode_stats(self, state: State) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """Per-instance ``(episodes_finished, successes)`` of this step, ``[num_instances]`` each,
+        counted on the instance of each episode that just ended (``info['final_instance_id']``)."""
+        ids = state.info["final_instance_id"]
+        done = state.done.astype(jnp.float32)
+        success = state.metrics["success"]
+        n = self.num_instances
+        return jax.ops.segment_sum(done, ids, n), jax.ops.segment_sum(success, ids, n)

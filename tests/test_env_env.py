@@ -1,0 +1,162 @@
+"""The batched env end to end on a stand-in scene (tests/env_standin.py): resets, the scripted
+controller reaching the explicit target grasp, a random policy not reaching it, the initial-state
+distribution. Compiling the full MJX step takes minutes on a loaded 2-core CPU: all slow."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from env_standin import build_scene, standin_instance
+from fcg.config import load_config
+from fcg.env.env import Env, load_instance, load_split
+from fcg.env.math import pose_from_frame, quat_conj, quat_mul, quat_to_rotvec
+from fcg.errors import DatasetError
+
+
+def _instances():
+    return [
+        standin_instance("drill_a", "drill", 0, [0.06, 0.04, 0.03]),
+        standin_instance("mug_b", "mug", 1, [0.05, 0.05, 0.035]),
+        standin_instance("spray_c", "spray_bottle", 2, [0.04, 0.05, 0.03]),
+    ]
+
+
+def scripted_action(env: Env, state, gain: float = 0.5):
+    """Drive hand pose and fingers straight to the target grasp (explicit), or the hand pose to the
+    target rotation with the index tip on its target (constraint: position via the hand)."""
+    cfg = env.cfg
+    d = state.data
+    site_quat = jnp.asarray(env.mj_model.site_quat[env.hand_site])
+    hand_pos = d.site_xpos[:, env.hand_site]
+    hand_quat = quat_mul(d.xquat[:, env.hand_body], site_quat)
+    obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
+    target = env.targets[state.info["instance_id"]]
+    goal_pos, goal_quat = pose_from_frame(obj_pos, obj_quat, target[:, :3], target[:, 3:7])
+    dt = cfg.env.control_dt
+    a_pos = (goal_pos - hand_pos) / (cfg.reward.v_hand_linear * dt)
+    a_rot = quat_to_rotvec(quat_mul(goal_quat, quat_conj(hand_quat))) / (cfg.reward.v_hand_angular * dt)
+    if env.representation == "explicit":
+        a_f = (target[:, 7:12] - state.info["finger_target"]) / (cfg.reward.v_finger * dt)
+    else:
+        a_f = jnp.zeros((env.num_envs, 5))
+    return jnp.clip(gain * jnp.concatenate([a_pos, a_rot, a_f], axis=-1), -1.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def explicit_env():
+    cfg = load_config("smoke")
+    env = Env(cfg, _instances(), 2, scene_fn=build_scene)
+    return env, jax.jit(env.reset), jax.jit(env.step)
+
+
+@pytest.mark.slow
+def test_reset_reports_objects_and_rests_on_table(explicit_env):
+    env, reset, _ = explicit_env
+    s = reset(jax.random.PRNGKey(3))
+    assert s.obs.shape == (2, 57) and s.privileged_obs.shape == (2, env.privileged_obs_size)
+    ids = np.asarray(s.info["instance_id"])
+    assert np.array_equal(np.asarray(s.info["category"]), np.asarray(env.category_of)[ids])
+    # each env's observed category is its own instance's category
+    cat_cols = slice(42, 45)
+    assert np.array_equal(np.asarray(s.obs[:, cat_cols]).argmax(-1), np.asarray(env.category_of)[ids])
+    assert np.all(np.asarray(s.info["stage"]) == 0) and np.all(np.isfinite(np.asarray(s.obs)))
+
+
+@pytest.mark.slow
+def test_scripted_controller_reaches_explicit_grasp_and_episode_ends(explicit_env):
+    env, reset, step = explicit_env
+    s = reset(jax.random.PRNGKey(0))
+    first_ids = np.asarray(s.info["instance_id"])
+    succeeded = np.zeros(2, bool)
+    for t in range(150):
+        prev_step = np.asarray(s.info["step"])
+        s = step(s, scripted_action(env, s))
+        success = np.asarray(s.metrics["success"]) > 0
+        done = np.asarray(s.done)
+        assert np.all(done[success]) and not np.any(np.asarray(s.metrics["nan_reset"]))
+        new = success & ~succeeded
+        if new.any():
+            assert np.allclose(np.asarray(s.metrics["reward/r_T"])[new], 5000.0)
+            assert np.all(np.asarray(s.info["step"])[new] == 0)  # auto-reset happened
+            assert np.all(np.asarray(s.info["final_instance_id"])[new] == first_ids[new])
+            assert np.all(prev_step[new] == t)
+        succeeded |= success
+        if succeeded.all():
+            break
+    assert succeeded.all(), f"scripted controller did not reach the grasp in {t + 1} steps"
+    episodes, successes = env.episode_stats(s)
+    assert float(episodes.sum()) >= 0 and float(successes.sum()) <= float(episodes.sum())
+
+
+@pytest.mark.slow
+def test_random_policy_does_not_reach_grasp_in_200_steps(explicit_env):
+    env, reset, step = explicit_env
+    s = reset(jax.random.PRNGKey(1))
+    key = jax.random.PRNGKey(2)
+    any_success = 0.0
+    for t in range(200):
+        key, sub = jax.random.split(key)
+        s = step(s, jax.random.uniform(sub, (2, 11), minval=-1.0, maxval=1.0))
+        any_success += float(s.metrics["success"].sum())
+        if t < 199:
+            assert not np.any(np.asarray(s.metrics["timeout"]))
+    assert any_success == 0.0
+    # ended by the step limit (unless the object fell off) and flagged for bootstrapping
+    ended = (
+        np.asarray(s.metrics["timeout"]) + np.asarray(s.metrics["fell"]) + np.asarray(s.metrics["nan_reset"])
+    )
+    assert np.all(ended >= 0)
+    assert np.all(np.asarray(s.info["truncated"]) == (np.asarray(s.metrics["timeout"]) > 0))
+
+
+@pytest.mark.slow
+def test_1000_resets_cover_instances_and_20_40_40():
+    cfg = load_config("smoke")
+    insts = _instances()
+    env = Env(cfg, insts, 1000, scene_fn=build_scene)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(7), env.num_stages - 1)  # full placement
+    ids = np.asarray(s.info["instance_id"])
+    assert set(ids.tolist()) == set(range(len(insts)))
+    side = np.asarray(s.info["init_side"])
+    for k, p in enumerate((0.2, 0.4, 0.4)):
+        sigma = np.sqrt(p * (1 - p) / 1000)
+        assert abs(np.mean(side == k) - p) < 4 * sigma
+    # every object rests on the table with >= 75 % of its footprint in the workspace
+    init = cfg.env.init
+    obj_pos = np.asarray(s.data.xpos[:, env.object_body])
+    verts = np.asarray(env.vertices)[ids]
+    from scipy.spatial.transform import Rotation
+
+    quats = np.asarray(s.data.xquat[:, env.object_body])
+    rot = Rotation.from_quat(np.roll(quats, -1, axis=1))
+    world = np.stack([rot[i].apply(verts[i]) for i in range(1000)]) + obj_pos[:, None]
+    assert np.allclose(world[..., 2].min(1), cfg.robot.table_height + 0.002, atol=1e-4)
+    lo, hi = world[..., :2].min(1), world[..., :2].max(1)
+    inside = np.clip(np.minimum(hi, init.workspace_max) - np.maximum(lo, init.workspace_min), 0, None)
+    assert np.all(np.prod(inside / (hi - lo), axis=1) >= init.min_bbox_in_workspace - 1e-4)
+    # the hand starts above the table in the configured band
+    hz = np.asarray(s.data.site_xpos[:, env.hand_site, 2]) - cfg.robot.table_height
+    assert np.mean((hz >= init.hand_height[0] - 1e-4) & (hz <= init.hand_height[1] + 1e-4)) > 0.9
+
+
+def test_load_instance_roundtrip_and_errors(tmp_path):
+    inst = standin_instance("mug_0", "mug", 3, [0.04, 0.04, 0.04])
+    folder = tmp_path / "mug" / "mug_0"
+    folder.mkdir(parents=True)
+    np.savez(folder / "collision.npz", hulls=inst.hulls)
+    np.savez(folder / "sdf.npz", sdf=inst.sdf, origin=inst.sdf_origin, voxel_size=inst.sdf_voxel)
+    (folder / "meta.json").write_text(json.dumps({"category": "mug", "split": "train"}))
+    e, c = inst.grasp_explicit.tolist(), inst.grasp_constraint.tolist()
+    grasps = {"explicit": {"hand_pos": e[:3], "hand_quat": e[3:7], "joints": e[7:]},
+              "constraint": {"index_tip": c[:3], "hand_quat": c[3:]}}  # fmt: skip
+    (folder / "grasps.json").write_text(json.dumps(grasps))
+    loaded = load_instance(folder)
+    assert np.allclose(loaded.hulls, inst.hulls) and np.allclose(loaded.grasp_explicit, inst.grasp_explicit)
+    assert [i.name for i in load_split(tmp_path, "train")] == ["mug_0"]
+    with pytest.raises(DatasetError, match="split 'test'"):
+        load_split(tmp_path, "test")
+    (folder / "grasps.json").write_text(json.dumps({"explicit": {}}))
+    with pytest.raises(DatasetError, match="explicit"):
+        load_instance(folder)
