@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import sys
 
-import typer
-
 import fcg
+import typer
 from fcg.errors import FcgError
 
 app = typer.Typer(
