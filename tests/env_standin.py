@@ -68,7 +68,7 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
     def finger(name, pos, joint_names, length):
         body = palm.add_body(name=f"{name}_base", pos=pos, gravcomp=1.0)
         for j in joint_names:
-            body.add_joint(name=j, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0], range=[0, 1.5],
+            body.add_joint(name=j, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, -1, 0], range=[0, 2.0],
                            damping=robot_cfg.hand_kv)  # fmt: skip
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, length, 0, 0], size=[0.009],
                       mass=0.03, contype=2, conaffinity=1)  # fmt: skip
@@ -78,12 +78,12 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
 
     # thumb at the palm's rear edge pointing back (-x), curling down towards the fingers: the
     # object can be pinched between the thumb and the four fingers
-    thumb = palm.add_body(name="thumb_base", pos=[-0.045, -0.02, 0.0], gravcomp=1.0)
+    thumb = palm.add_body(name="thumb_base", pos=[-0.045, 0.0, 0.0], gravcomp=1.0)
     thumb.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01], mass=0.01, contype=2, conaffinity=1)
-    thumb.add_joint(name="thumb_opp", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, 1.5],
+    thumb.add_joint(name="thumb_opp", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, 2.0],
                     damping=robot_cfg.hand_kv)  # fmt: skip
     tflex = thumb.add_body(name="thumb_link", gravcomp=1.0)
-    tflex.add_joint(name="thumb_flex", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], range=[0, 1.5],
+    tflex.add_joint(name="thumb_flex", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], range=[0, 2.0],
                     damping=robot_cfg.hand_kv)  # fmt: skip
     tflex.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, -0.06, 0, 0], size=[0.009], mass=0.03,
                    contype=2, conaffinity=1)  # fmt: skip
@@ -100,7 +100,7 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
             name=f"act_{j}", target=j, trntype=mujoco.mjtTrn.mjTRN_JOINT,
             gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[hand_kp] + [0] * 9,
             biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0, -hand_kp, 0] + [0] * 7,
-            ctrlrange=[0, 1.5], ctrllimited=1,
+            ctrlrange=[0, 2.0], ctrllimited=1,
         )  # fmt: skip
     obj = wb.add_body(name="object", pos=[0.6, 0.0, top + 0.1])
     obj.add_freejoint(name="object_free")
@@ -114,6 +114,16 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
 
 
 NEUTRAL_ARM = np.array([0.45, 0.0, 0.25, 0.0, 0.0, np.pi])  # palm down (hand z pointing to the table)
+
+
+def prism_hull(seed: int, v: int, half_extent) -> np.ndarray:
+    """One stable, box-like hull: v/2 points on the bottom and top ellipses, jittered by 3 mm so
+    the vertices are in general position (no exactly coplanar faces)."""
+    rng = np.random.default_rng(seed)
+    n = v // 2
+    ang = np.concatenate([np.linspace(0, 2 * np.pi, n, endpoint=False)] * 2) + rng.uniform(0, 0.2, v)
+    z = np.repeat([-1.0, 1.0], n) * half_extent[2] + rng.uniform(-0.003, 0.003, v)
+    return np.stack([half_extent[0] * np.cos(ang), half_extent[1] * np.sin(ang), z], -1).astype(np.float32)
 
 
 def convex_union_sdf(hulls: np.ndarray, voxel: float = 0.01, padding: float = 0.03):
@@ -131,11 +141,13 @@ def convex_union_sdf(hulls: np.ndarray, voxel: float = 0.01, padding: float = 0.
     return np.min(per_hull, axis=0).reshape(n).astype(np.float32), lo
 
 
-def standin_instance(name: str, category: str, seed: int, half_extent, k: int = 2, v: int = 16):
+def standin_instance(name: str, category: str, seed: int, half_extent, k: int = 2, v: int = 16, shape="ellipsoid"):
     """An ``fcg.env.env.Instance`` with a pre-grasp 7 cm above the object, palm down."""
     from fcg.env.env import Instance
 
-    hulls = random_hulls(seed, k, v, half_extent)
+    hulls = random_hulls(seed, k, v, half_extent) if shape == "ellipsoid" else np.stack(
+        [prism_hull(seed + i, v, half_extent) for i in range(k)]
+    )
     centre = 0.5 * (hulls.reshape(-1, 3).min(0) + hulls.reshape(-1, 3).max(0))
     hulls = (hulls - centre).astype(np.float32)  # object frame origin = bbox centre
     sdf, origin = convex_union_sdf(hulls)

@@ -6,12 +6,13 @@ import json
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 import pytest
 from env_standin import build_scene, standin_instance
 from fcg.config import load_config
 from fcg.env.env import Env, load_instance, load_split
-from fcg.env.math import pose_from_frame, quat_conj, quat_mul, quat_to_rotvec
+from fcg.env.math import pose_from_frame, quat_conj, quat_mul, quat_rotate, quat_to_rotvec
 from fcg.errors import DatasetError
 
 
@@ -39,9 +40,20 @@ def scripted_action(env: Env, state, gain: float = 0.5):
     a_rot = quat_to_rotvec(quat_mul(goal_quat, quat_conj(hand_quat))) / (cfg.reward.v_hand_angular * dt)
     if env.representation == "explicit":
         a_f = (target[:, 7:12] - state.info["finger_target"]) / (cfg.reward.v_finger * dt)
-    else:
+    else:  # hand goal = the pose that puts the open hand's index tip on its target
+        goal_pos = goal_pos - quat_rotate(goal_quat, index_tip_in_hand(env))
+        a_pos = (goal_pos - hand_pos) / (cfg.reward.v_hand_linear * dt)
         a_f = jnp.zeros((env.num_envs, 5))
     return jnp.clip(gain * jnp.concatenate([a_pos, a_rot, a_f], axis=-1), -1.0, 1.0)
+
+
+def index_tip_in_hand(env: Env) -> jnp.ndarray:
+    """The open hand's index fingertip in the hand frame (from the scene's kinematics)."""
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    tip = d.site_xpos[env.tip_sites[1]] - d.site_xpos[env.hand_site]
+    return jnp.asarray(d.site_xmat[env.hand_site].reshape(3, 3).T @ tip, jnp.float32)
 
 
 @pytest.fixture(scope="module")
@@ -139,6 +151,38 @@ def test_1000_resets_cover_instances_and_20_40_40():
     # the hand starts above the table in the configured band
     hz = np.asarray(s.data.site_xpos[:, env.hand_site, 2]) - cfg.robot.table_height
     assert np.mean((hz >= init.hand_height[0] - 1e-4) & (hz <= init.hand_height[1] + 1e-4)) > 0.9
+
+
+@pytest.mark.slow
+def test_constraint_target_fires_without_lift_stage_and_needs_lift_in_lift_stage():
+    """Constraint representation: stage 'reach' (no lift) ends on D_ip < 1 cm and D_hr < 0.15;
+    in stage 'lift' the same constraint met on the table does not count. (Lifting itself with
+    a scripted grasp needs the real hand: the stand-in's fingers cannot pinch; docs/env.md.)"""
+    cfg = load_config("paper-constraint", ["env.noise.enabled=false"])
+    insts = [standin_instance(n, c, i, [0.04, 0.03, 0.045], shape="prism") for i, (n, c) in
+             enumerate([("drill_p", "drill"), ("mug_p", "mug")])]  # fmt: skip
+    env = Env(cfg, insts, 2, scene_fn=build_scene)
+    assert env.obs_size == 52
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    s = reset(jax.random.PRNGKey(5), 0)
+    succeeded = np.zeros(2, bool)
+    for _ in range(150):
+        s = step(s, scripted_action(env, s))
+        succeeded |= np.asarray(s.metrics["success"]) > 0
+        if succeeded.all():
+            break
+    assert succeeded.all()
+    s = reset(jax.random.PRNGKey(6), 1)  # stage 'lift': far placement, lifting required
+    met = np.zeros(2, bool)
+    for _ in range(150):
+        s = step(s, scripted_action(env, s))
+        near = (np.asarray(s.metrics["dist/pos"]) < 0.01) & (np.asarray(s.metrics["dist/rot"]) < 0.15)
+        on_table = np.asarray(s.metrics["lift_clearance"]) < cfg.reward.lift_offset
+        assert not np.any(np.asarray(s.metrics["success"])[near & on_table])
+        met |= near & on_table
+        if met.all():
+            break
+    assert met.all(), "scripted controller did not meet the constraint in the lift stage"
 
 
 def test_load_instance_roundtrip_and_errors(tmp_path):

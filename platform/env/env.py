@@ -563,7 +563,8 @@ class Env:
         info["final_instance_id"] = info["instance_id"]
         zeros = jnp.zeros(self.num_envs)
         metrics = {f"reward/{t}": zeros for t in self.terms}
-        for name in ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda"):
+        names = ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda", "lift_clearance")
+        for name in names + ("dist/pos", "dist/rot", "dist/joints"):
             metrics[name] = zeros
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
 
@@ -636,6 +637,8 @@ class Env:
             nan_reset=bad.astype(jnp.float32),
             episode_done=done.astype(jnp.float32),
             **{"lambda": safe(R.lam(q["dpos"], q["dhr"], self.cfg.robot.hand_length, r.hr_prox))},
+            **{"dist/pos": safe(q["dpos"]), "dist/rot": safe(q["dhr"]), "dist/joints": safe(q["dhj"])},
+            lift_clearance=safe(q["clearance"]),
         )
         info = {**info, "prev": self._prev(q), "rng": k_next, "truncated": truncated}
         # auto-reset: a fresh draw for done envs (the step's own obs is kept as final_obs)
