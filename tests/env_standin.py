@@ -116,16 +116,6 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
 NEUTRAL_ARM = np.array([0.45, 0.0, 0.25, 0.0, 0.0, np.pi])  # palm down (hand z pointing to the table)
 
 
-def prism_hull(seed: int, v: int, half_extent) -> np.ndarray:
-    """One stable, box-like hull: v/2 points on the bottom and top ellipses, jittered by 3 mm so
-    the vertices are in general position (no exactly coplanar faces)."""
-    rng = np.random.default_rng(seed)
-    n = v // 2
-    ang = np.concatenate([np.linspace(0, 2 * np.pi, n, endpoint=False)] * 2) + rng.uniform(0, 0.2, v)
-    z = np.repeat([-1.0, 1.0], n) * half_extent[2] + rng.uniform(-0.003, 0.003, v)
-    return np.stack([half_extent[0] * np.cos(ang), half_extent[1] * np.sin(ang), z], -1).astype(np.float32)
-
-
 def convex_union_sdf(hulls: np.ndarray, voxel: float = 0.01, padding: float = 0.03):
     """SDF grid of a union of convex hulls: max of face planes per hull (exact inside, a lower
     bound outside), min over hulls. Returns ``(sdf, origin)``."""
@@ -141,13 +131,11 @@ def convex_union_sdf(hulls: np.ndarray, voxel: float = 0.01, padding: float = 0.
     return np.min(per_hull, axis=0).reshape(n).astype(np.float32), lo
 
 
-def standin_instance(name: str, category: str, seed: int, half_extent, k: int = 2, v: int = 16, shape="ellipsoid"):
+def standin_instance(name: str, category: str, seed: int, half_extent, k: int = 2, v: int = 16):
     """An ``fcg.env.env.Instance`` with a pre-grasp 7 cm above the object, palm down."""
     from fcg.env.env import Instance
 
-    hulls = random_hulls(seed, k, v, half_extent) if shape == "ellipsoid" else np.stack(
-        [prism_hull(seed + i, v, half_extent) for i in range(k)]
-    )
+    hulls = random_hulls(seed, k, v, half_extent)
     centre = 0.5 * (hulls.reshape(-1, 3).min(0) + hulls.reshape(-1, 3).max(0))
     hulls = (hulls - centre).astype(np.float32)  # object frame origin = bbox centre
     sdf, origin = convex_union_sdf(hulls)

@@ -103,9 +103,35 @@ def test_scripted_controller_reaches_explicit_grasp_and_episode_ends(explicit_en
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)  # the UR5e scene's step compiles for 10+ min on the loaded 2-core CPU
+def test_scripted_controller_with_the_robot_scene():
+    """The same scripted explicit grasp with the robot's UR5e + hand scene (fcg.robot.scene)."""
+    pytest.importorskip("fcg.robot.scene")
+    cfg = load_config("smoke")
+    env = Env(cfg, _instances()[:2], 2)
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    s = reset(jax.random.PRNGKey(0))
+    succeeded = np.zeros(2, bool)
+    for _ in range(150):
+        s = step(s, scripted_action(env, s))
+        assert not np.any(np.asarray(s.metrics["nan_reset"]))
+        succeeded |= np.asarray(s.metrics["success"]) > 0
+        if succeeded.all():
+            break
+    assert succeeded.all(), (
+        f"distances at the end: {np.asarray(s.metrics['dist/pos'])}, {np.asarray(s.metrics['dist/rot'])}"
+    )
+
+
+@pytest.mark.slow
 def test_random_policy_does_not_reach_grasp_in_200_steps(explicit_env):
     env, reset, step = explicit_env
     s = reset(jax.random.PRNGKey(1))
+    # reset and step return the same pytree (shapes, dtypes): a trainer can lax.scan over steps
+    s1 = step(s, jnp.zeros((2, 11)))
+    assert jax.tree_util.tree_structure(s) == jax.tree_util.tree_structure(s1)
+    for a, b in zip(jax.tree_util.tree_leaves(s), jax.tree_util.tree_leaves(s1), strict=True):
+        assert a.shape == b.shape and a.dtype == b.dtype
     key = jax.random.PRNGKey(2)
     any_success = 0.0
     for t in range(200):
@@ -159,7 +185,7 @@ def test_constraint_target_fires_without_lift_stage_and_needs_lift_in_lift_stage
     in stage 'lift' the same constraint met on the table does not count. (Lifting itself with
     a scripted grasp needs the real hand: the stand-in's fingers cannot pinch; docs/env.md.)"""
     cfg = load_config("paper-constraint", ["env.noise.enabled=false"])
-    insts = [standin_instance(n, c, i, [0.04, 0.03, 0.045], shape="prism") for i, (n, c) in
+    insts = [standin_instance(n, c, i, [0.05, 0.04, 0.03]) for i, (n, c) in
              enumerate([("drill_p", "drill"), ("mug_p", "mug")])]  # fmt: skip
     env = Env(cfg, insts, 2, scene_fn=build_scene)
     assert env.obs_size == 52

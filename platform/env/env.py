@@ -240,13 +240,20 @@ class Env:
             raise FcgError(f"scene: expected 5 hand actuators, found {len(self.hand_act)}")
         self.hand_qpos = m.jnt_qposadr[m.actuator_trnid[self.hand_act, 0]]
         self.hand_ctrl_range = m.actuator_ctrlrange[self.hand_act].astype(np.float32)
-        key = next(
-            (k for k in ("neutral", "home") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, k) >= 0), None
-        )
-        qpos = m.key_qpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, key)] if key else m.qpos0
-        self.neutral_arm = np.asarray(qpos[self.arm_qpos], dtype=np.float32)
+        self.neutral_arm = self._neutral_arm(m)
         self.table_height = float(self.cfg.robot.table_height)
         self.base_pos = np.asarray(self.cfg.robot.base_pos, dtype=np.float32)
+
+    def _neutral_arm(self, m: mujoco.MjModel) -> np.ndarray:
+        """The arm's neutral (high-manipulability) configuration: the scene's keyframe 'neutral'
+        or 'home' if it has one, else the robot package's ``NEUTRAL_ARM_Q``."""
+        for key in ("neutral", "home"):
+            k = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, key)
+            if k >= 0:
+                return np.asarray(m.key_qpos[k][self.arm_qpos], dtype=np.float32)
+        from fcg.robot.model import NEUTRAL_ARM_Q
+
+        return np.asarray(NEUTRAL_ARM_Q, dtype=np.float32)
 
     def _instance_arrays(self, instances: list[Instance]) -> None:
         shapes = {i.hulls.shape for i in instances}
