@@ -170,9 +170,11 @@ def parse_grasps(
 def load_grasps(path: str | Path, bounds: tuple[Sequence, Sequence] | None = None) -> Grasps:
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read grasps: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise DatasetError(f"{path}: not valid JSON: not UTF-8 text (byte {exc.start})") from exc
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -203,28 +205,19 @@ def quat_from_frame(frame: np.ndarray) -> Vec:
 def functional_frame(obj: GeneratedObject) -> np.ndarray:
     """Hand axes (columns x, y, z) in the object frame for the category's functional grasp.
 
-    Drill and spray bottle: a power grasp of the grip, palm on the grip's back facing the tool tip
-    (z_hand = tool direction made perpendicular to the grip axis), thumb on the upper side
-    (y_hand = -grip_axis), so the fingers (x_hand) wrap around the grip's -y side to the trigger.
-    Mug: the palm faces along the handle axis and the fingers point from the handle towards the
-    body (x_hand = +x), thumb on top of the handle (y_hand = -z), so flexing fingers hook through
-    the opening along ``handle_axis`` (z_hand).
+    Every category is a power grasp of its grip (drill and spray bottle: the grip; mug: the
+    handle's outer bar): palm behind the grip facing forward (z_hand = the tool direction, or from
+    the handle towards the mug's body, made perpendicular to ``grip_axis``), thumb side up along the
+    grip (y_hand = -grip_axis), fingers (x_hand = y_hand x z_hand, i.e. -y) wrapping round the
+    grip's -y side to the trigger or through the handle's opening.
     """
-    parts = obj.parts
-    if obj.category in ("drill", "spray_bottle"):
-        g = _unit(parts["grip_axis"])
-        forward = np.asarray(parts["tool_axis"], dtype=np.float64)
-        z = _unit(forward - forward.dot(g) * g)
-        y = -g
-    elif obj.category == "mug":
-        z = _unit(parts["handle_axis"])
-        towards_body = np.array([1.0, 0.0, 0.0])
-        x = _unit(towards_body - towards_body.dot(z) * z)
-        y = np.cross(z, x)
-    else:
+    if obj.category not in ("drill", "spray_bottle", "mug"):
         raise DatasetError(f"{obj.instance_id}: no functional grasp rule for category {obj.category!r}")
-    x = np.cross(y, z)
-    return np.column_stack([x, y, z])
+    g = _unit(obj.parts["grip_axis"])
+    forward = np.asarray(obj.parts.get("tool_axis", [1.0, 0.0, 0.0]), dtype=np.float64)
+    z = _unit(forward - forward.dot(g) * g)
+    y = -g
+    return np.column_stack([np.cross(y, z), y, z])
 
 
 def index_target(obj: GeneratedObject) -> np.ndarray:
@@ -263,8 +256,12 @@ _PALM_GRID = np.array(
 _CAPSULE_SAMPLES = np.linspace(0.0, 1.0, 6)
 _INDEX = hand.DIGIT_NAMES.index("index")
 PALM_CLEARANCE = 0.002  # wanted gap between palm and object
-CONTACT_TOLERANCE = 0.002  # a digit touches when within this of the surface; deeper is penetration
-ROLL_RANGE = np.radians(np.arange(-90.0, 90.1, 10.0))  # hand rotations about the functional axis
+CONTACT_TOLERANCE = 0.002  # a digit touches when within this of the surface
+PENETRATION_LIMIT = 0.003  # candidates with a digit deeper than this inside the object rank last
+# Hand rotations about the grip axis that keep the grasp's function: a pistol grip may roll the
+# palm from the grip's back to its side; on a mug handle the palm stays on the outer bar.
+ROLL_LIMIT_DEG = {"drill": 90.0, "spray_bottle": 90.0, "mug": 45.0}
+ROLL_STEP_DEG = 10.0
 ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
 PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
 MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
@@ -305,9 +302,8 @@ def _rotation_about(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
 
 
 def functional_axis(obj: GeneratedObject) -> np.ndarray:
-    """The axis the hand may roll about without changing the grasp's function: the grip axis
-    (drill, spray bottle) or the handle axis (mug)."""
-    return _unit(obj.parts["handle_axis" if obj.category == "mug" else "grip_axis"])
+    """The axis the hand may roll about without changing the grasp's function: the grip axis."""
+    return _unit(obj.parts["grip_axis"])
 
 
 def _close_digits(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints: np.ndarray):
@@ -351,44 +347,53 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
 
     1. Scan the hand's roll about :func:`functional_axis` (from the nominal
        :func:`functional_frame`) and the index flexion; each pair fixes the hand position (index
-       tip on the target). Candidates: palm and index not penetrating, palm within
-       ``PALM_CONTACT_BAND`` of the object.
+       tip on the target). Candidates: palm and index not penetrating, no open digit deeper than
+       ``PENETRATION_LIMIT``, palm within ``PALM_CONTACT_BAND`` of the object.
     2. For every candidate close the middle, ring+little and thumb until they touch
        (:func:`_close_digits`).
-    3. Keep the candidate with the most digits in contact, then the palm closest to
-       ``PALM_CLEARANCE`` (a small penalty favours the nominal roll).
-    If no candidate has the palm near the object (the mug: the index cannot reach the opening's
-    centre with the palm on the handle), the closest feasible palm is taken. Returns the grasp and
-    a report: roll, palm gap, index tip error, contacts, worst digit clearance.
+    3. Keep the candidate without a digit deeper than ``PENETRATION_LIMIT`` in the object, with the
+       most digits in contact, then the palm closest to ``PALM_CLEARANCE`` (a small penalty
+       favours the nominal roll).
+    If no candidate has the palm near the object, the closest feasible palms are used. Returns
+    the grasp and a report: roll, palm gap, index tip error, contacts, worst digit clearance.
     """
     surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
     target = index_target(obj)
     lim = hand.ACTUATED_RANGE
     i_index = hand.ACTUATED.index("index")
     q_grid = np.linspace(lim[i_index, 0], lim[i_index, 1], 31)
-    frames = _rotation_about(functional_axis(obj), ROLL_RANGE) @ functional_frame(obj)  # [R, 3, 3]
+    limit = ROLL_LIMIT_DEG[obj.category]
+    rolls = np.radians(np.arange(-limit, limit + 1e-9, ROLL_STEP_DEG))
+    frames = _rotation_about(functional_axis(obj), rolls) @ functional_frame(obj)  # [R, 3, 3]
 
     joints = np.zeros((len(q_grid), 5))
     joints[:, i_index] = q_grid
     tips = hand.finger_points(joints)["tip"][:, _INDEX]  # [Q, 3]
     pos = target - np.einsum("rij,qj->rqi", frames, tips)  # [R, Q, 3]
     gap = _palm_gap(surface, frames[:, None], pos)
-    index_clear = _capsule_clearance(surface, frames[:, None], pos, joints, [_INDEX])[..., 0]
-    feasible = (gap >= 0.0) & (index_clear >= -CONTACT_TOLERANCE)
-    cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(ROLL_RANGE)[:, None]
+    open_clear = _capsule_clearance(surface, frames[:, None], pos, joints, range(5))  # others open
+    feasible = (gap >= 0.0) & (open_clear[..., _INDEX] >= -CONTACT_TOLERANCE)
+    feasible &= open_clear.min(axis=-1) >= -PENETRATION_LIMIT  # the hand can open there
+    cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(rolls)[:, None]
     cost = np.where(feasible, cost, np.inf)
     near = np.argwhere(feasible & (gap <= PALM_CONTACT_BAND))
-    near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
+    if len(near) == 0:  # the palm cannot reach the object: take the closest feasible palms
+        near = np.argwhere(feasible)
     if len(near) == 0:
-        near = np.array([np.unravel_index(int(np.argmin(cost)), cost.shape)])
+        raise DatasetError(
+            f"{obj.instance_id}: no hand pose puts the index fingertip on its target without penetrating"
+        )
+    near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
     r, q = near[:, 0], near[:, 1]
     closed, contacts = _close_digits(surface, frames[r], pos[r, q], joints[q])
-    k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1)))[0])
+    worst = _capsule_clearance(surface, frames[r], pos[r, q], closed, range(5)).min(axis=1)
+    penetrating = worst < -PENETRATION_LIMIT  # e.g. a digit already inside the object when open
+    k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1), penetrating))[0])
     frame, hand_pos, best = frames[r[k]], pos[r[k], q[k]], closed[k]
 
     tip = frame @ hand.finger_points(best)["tip"][_INDEX] + hand_pos
     report = {
-        "roll_deg": float(np.degrees(ROLL_RANGE[r[k]])),
+        "roll_deg": float(np.degrees(rolls[r[k]])),
         "palm_gap": float(gap[r[k], q[k]]),
         "index_tip_error": float(np.linalg.norm(tip - target)),
         "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
@@ -427,3 +432,40 @@ __all__ = [
     "quat_from_frame",
     "save_grasps",
 ]
+
+
+def _main(argv: Sequence[str] | None = None) -> None:
+    """``python -m fcg.dataset_tools.grasps [--per-category N] [--seed S]``: solve the automatic
+    explicit grasps of the generated instances and print each report plus a summary per category."""
+    import argparse
+    import time
+
+    from fcg.dataset_tools.generators import CATEGORIES, generate
+
+    parser = argparse.ArgumentParser(description=_main.__doc__.splitlines()[0])
+    parser.add_argument("--per-category", type=int, default=13)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--categories", nargs="+", default=list(CATEGORIES))
+    args = parser.parse_args(argv)
+    for category in args.categories:
+        reports, seconds = [], []
+        for index in range(args.per_category):
+            obj = generate(category, index, args.seed)
+            start = time.perf_counter()
+            grasp, report = explicit_grasp(obj)
+            seconds.append(time.perf_counter() - start)
+            reports.append(report)
+            print(f"{obj.instance_id}: joints {np.round(grasp.joints, 2).tolist()} {report}")
+        gaps = np.array([r["palm_gap"] for r in reports]) * 1000
+        worst = -min(r["min_clearance"] for r in reports) * 1000
+        touching = {d: sum(r["contacts"][d] for r in reports) for d in reports[0]["contacts"]}
+        rolls = [r["roll_deg"] for r in reports]
+        print(
+            f"== {category}: palm gap {gaps.min():.1f}-{gaps.max():.1f} mm, worst penetration {worst:.1f} mm, "
+            f"in contact {touching} of {len(reports)}, roll {min(rolls):.0f}..{max(rolls):.0f} deg, "
+            f"{np.mean(seconds):.2f} s/instance (max {np.max(seconds):.2f})"
+        )
+
+
+if __name__ == "__main__":
+    _main()
