@@ -62,7 +62,8 @@ def test_quaternion_sign_is_canonical():
 def test_noise_only_where_the_paper_puts_it():
     x = _inputs()
     noise = NoiseConfig()
-    draws = np.stack([np.asarray(O.observe(jax.random.PRNGKey(i), x, noise)[0]) for i in range(200)])
+    keys = jax.random.split(jax.random.PRNGKey(0), 200)
+    draws = np.asarray(jax.jit(jax.vmap(lambda k: O.observe(k, x, noise)[0]))(keys))
     clean = np.asarray(O.assemble(x))
     dev = draws - clean
     names = [n for n, s in O.layout("explicit") for _ in range(s)]
