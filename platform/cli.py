@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import sys
 
-import typer
-
 import fcg
+import typer
 from fcg.errors import FcgError
 
 app = typer.Typer(
@@ -40,6 +39,7 @@ def _root(
 def _mount() -> None:
     from fcg.dataset_tools.cli import app as dataset_app
     from fcg.evaluate.cli import register as register_eval
+    from fcg.env.cli import app as bench_app
     from fcg.robot.cli import app as robot_app
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
@@ -53,6 +53,7 @@ def _mount() -> None:
     register_eval(app)
     dataset_app.command("annotate")(annotate)  # the viewer owns the app; users find it with the datasets
     register_viewer(app)
+    app.add_typer(bench_app, name="bench", help="Measure speed: `fcg bench env`.")
 
 
 _mount()
