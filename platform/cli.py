@@ -42,11 +42,13 @@ def _mount() -> None:
     from fcg.evaluate.cli import register as register_eval
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train
+    from fcg.viewer.cli import register as register_viewer
 
     app.add_typer(runs_app, name="runs", help="List, inspect, compare and delete runs.")
     app.add_typer(dataset_app, name="dataset", help="Build, import, validate and inspect object datasets.")
     register_train(app)
     register_eval(app)
+    register_viewer(app)  # `fcg view`, and `fcg annotate` until it moves under `fcg dataset`
 
 
 _mount()
