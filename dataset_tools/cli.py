@@ -130,7 +130,9 @@ def validate(name: str = typer.Argument("builtin", help="dataset name or folder"
         f"{root}: {total - len([b for b in bad if b in manifest['instances']])} of {total} instances ok"
     )
     if problems:  # exit code 2 through the CLI's error path (typer.Exit is swallowed by fcg.cli.main)
-        raise DatasetError(f"{root}: {len(bad)} bad instance(s): {', '.join(bad)}")
+        shown = "; ".join(f"{p.instance}: {p.reason}" for p in problems[:3])
+        more = f" (+{len(problems) - 3} more above)" if len(problems) > 3 else ""
+        raise DatasetError(f"{root}: {len(bad)} bad instance(s): {shown}{more}")
 
 
 @app.command("ls")

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+
 from fcg.errors import DatasetError
 
 SUPPORTED_SUFFIXES = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
@@ -25,6 +26,9 @@ AXES = {"x": 0, "y": 1, "z": 2}
 PLAUSIBLE_EXTENT_M = (0.03, 1.0)
 UNIT_CANDIDATES = ((1.0, "m"), (0.001, "mm"), (0.01, "cm"), (0.0254, "inch"))
 FRAGMENT_AREA_FRACTION = 1e-3  # connected pieces below this share of the surface area are debris
+# The bake needs minutes per 100k faces (CoACD, winding numbers) and its output is 8 hulls of 32
+# vertices and a 64^3 SDF: more detail than this is decimated better by the user's own tool.
+MAX_FACES = 1_000_000
 
 
 @dataclass
@@ -88,6 +92,11 @@ def read_mesh(path: str | Path) -> trimesh.Trimesh:
         ) from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise DatasetError(f"{path}: no triangles could be read (corrupt or not a {suffix[1:].upper()} file)")
+    if len(loaded.faces) > MAX_FACES:
+        raise DatasetError(
+            f"{path}: {len(loaded.faces)} triangles, more than the importer takes ({MAX_FACES}); "
+            "decimate it first (e.g. Blender's Decimate modifier or MeshLab's quadric edge collapse)"
+        )
     return loaded
 
 

@@ -59,10 +59,19 @@ def main(argv: list[str] | None = None) -> None:
 
     Typer's standalone mode handles usage errors, ``--help`` and Ctrl-C itself; only our own
     errors need catching here (no click import: typer 0.29 vendors click, the GPU image's 0.27
-    does not).
+    does not). Storage faults (disk full, read-only folder, no permission) are the user's
+    environment, not a bug: one line naming the file too.
     """
+    from fcg.utils.atomic import STORAGE_ERRNOS
+
     try:
         app(args=argv)
     except FcgError as exc:
         typer.echo("error: " + " ".join(str(exc).split()), err=True)  # always one line
         sys.exit(exc.exit_code)
+    except OSError as exc:
+        if exc.errno not in STORAGE_ERRNOS:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        typer.echo(f"error: {where}{exc.strerror}", err=True)
+        sys.exit(FcgError.exit_code)

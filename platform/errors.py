@@ -25,3 +25,13 @@ class RunError(FcgError):
 
 class RecordingError(FcgError):
     pass
+
+
+class OutputError(FcgError, OSError):
+    """A file or folder could not be written (disk full, read-only folder, no permission).
+
+    Also an ``OSError`` (``errno`` kept), so callers that handle storage errors still catch it.
+    """
+
+    def __str__(self) -> str:
+        return str(self.strerror)

@@ -13,11 +13,13 @@ Layout of a run folder::
     rollouts/        MCAP episodes
 
 Ids sort by creation time and are unique even for runs started in the same second by separate
-processes: a timestamp with microseconds plus random bytes, claimed with an exclusive mkdir.
+processes: a timestamp with microseconds plus random bytes; a run folder is built under a temp name
+and renamed into place, so it is complete or absent.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import platform as stdlib_platform
@@ -229,42 +231,51 @@ class Registry:
             validate_name(tag, "tag")
         if group is not None:
             validate_name(group, "group")
+        command_line = shlex.join(command if command is not None else sys.argv)
+        command = list(command) if command is not None else [Path(sys.argv[0]).name, *sys.argv[1:]]
         self.root.mkdir(parents=True, exist_ok=True)
         for _ in range(100):
             run_id = new_run_id()
             path = self.root / run_id
+            # Built under a temp name and renamed into place: a process killed while creating a run
+            # leaves no folder without config.yaml or meta.json. A rename never replaces another
+            # process's run folder (it is not empty), so ids stay unique.
+            tmp = self.root / f".{run_id}.tmp"
             try:
-                path.mkdir()  # exclusive: two processes can never claim the same id
+                tmp.mkdir()
+                for sub in SUBDIRS:
+                    (tmp / sub).mkdir()
+                write_text(tmp / "config.yaml", to_yaml(config))
+                meta = {
+                    "id": run_id,
+                    "name": name,
+                    "tags": list(tags),
+                    "group": group,
+                    "preset": config.preset,
+                    "seed": config.seed,
+                    "status": "created",
+                    "start_time": now_iso(),
+                    "end_time": None,
+                    "command": command,
+                    "command_line": command_line,
+                    "cwd": os.getcwd(),
+                    "code": code_version(),
+                    "packages": package_versions(),
+                    "python": sys.version.split()[0],
+                    "platform": stdlib_platform.platform(),
+                    "host": socket.gethostname(),
+                    "device": device_description(),
+                    **(extra_meta or {}),
+                }
+                write_json(tmp / "meta.json", meta)
+                os.rename(tmp, path)
                 break
-            except FileExistsError:
-                continue
+            except BaseException as exc:  # a killed process leaves only a hidden .tmp folder, ids() skips it
+                shutil.rmtree(tmp, ignore_errors=True)
+                if not (isinstance(exc, OSError) and exc.errno in (errno.EEXIST, errno.ENOTEMPTY)):
+                    raise
         else:  # pragma: no cover - needs 100 collisions of 16 random bits within a microsecond
             raise RunError(f"{self.root}: could not allocate a unique run id")
-        for sub in SUBDIRS:
-            (path / sub).mkdir()
-        write_text(path / "config.yaml", to_yaml(config))
-        meta = {
-            "id": run_id,
-            "name": name,
-            "tags": list(tags),
-            "group": group,
-            "preset": config.preset,
-            "seed": config.seed,
-            "status": "created",
-            "start_time": now_iso(),
-            "end_time": None,
-            "command": command if command is not None else [Path(sys.argv[0]).name, *sys.argv[1:]],
-            "command_line": shlex.join(command if command is not None else sys.argv),
-            "cwd": os.getcwd(),
-            "code": code_version(),
-            "packages": package_versions(),
-            "python": sys.version.split()[0],
-            "platform": stdlib_platform.platform(),
-            "host": socket.gethostname(),
-            "device": device_description(),
-            **(extra_meta or {}),
-        }
-        write_json(path / "meta.json", meta)
         return Run(path)
 
     def get(self, run_id_or_path: str) -> Run:

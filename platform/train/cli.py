@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import shlex
+import socket
 
 import typer
 from rich.console import Console
 from rich.syntax import Syntax
 
 from fcg.config import Config, load_config, preset_names, to_yaml
-from fcg.errors import ConfigError
-from fcg.runs.registry import Registry, Run
+from fcg.errors import ConfigError, RunError
+from fcg.runs.registry import Registry, Run, is_stale
 
 console = Console()
 
@@ -75,6 +76,15 @@ def register(app: typer.Typer) -> None:
                     "--resume continues a run with its own config: drop --set/--config/--seed/--name/--tags/--group"
                 )
             run = Registry(root or "runs").get(resume)
+            meta = run.meta()
+            if (
+                meta.get("status") == "running"
+                and not is_stale(meta)
+                and meta.get("host") == socket.gethostname()
+            ):
+                raise RunError(
+                    f"{run.path}: still running (pid {meta.get('pid')}); a second trainer would corrupt it"
+                )
             config = run.config()
             if dry_run:
                 console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))

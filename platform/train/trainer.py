@@ -25,7 +25,7 @@ from fcg.errors import FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import ppo
-from fcg.train.checkpoint import load_latest, save_checkpoint
+from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
 
 
@@ -191,6 +191,10 @@ def train(
     )(k_init)
     scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
     update, wall_offset, checkpoint_path = 0, 0.0, None
+    if resume and not list_checkpoints(run.checkpoints):  # killed before its first checkpoint
+        console.print("[yellow]warning: no checkpoint yet: starting the run over[/yellow]")
+        truncate_metrics(run.path, -1)
+        resume = False
     if resume:
         state, meta, checkpoint_path = load_latest(
             run.checkpoints, state, warn=lambda msg: console.print(f"[yellow]warning: {msg}[/yellow]")

@@ -1,0 +1,2 @@
+ppo:
+  num_envs: -3

@@ -1,0 +1,237 @@
+"""SIGKILL a CPU training run at random moments (some inside a checkpoint write) and resume it.
+
+After every kill: the run shows as stale in ``fcg runs ls``, every checkpoint file loads, the
+metrics file reads (a torn last line is the only thing skipped), and the resume starts from the
+newest checkpoint, losing at most one checkpoint interval of training. At the end the run is
+``finished`` and its metrics are one increasing sequence of steps.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from fcg.runs.metrics import read_metrics
+from fcg.runs.registry import Registry
+from fcg.train.checkpoint import list_checkpoints, load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+FCG = [str(ROOT / ".venv" / "bin" / "fcg")]
+SLOW_FCG = [sys.executable, str(Path(__file__).parent / "reliability" / "slow_checkpoint_fcg.py")]
+INTERVAL_S = 3.0  # logging.checkpoint_every_min=0.05
+WRITE_DELAY_S = 0.5
+# What can pass between the newest checkpoint and the last logged step besides the interval: one
+# slowed checkpoint write and one update plus its log line on a loaded 2-core machine.
+SLACK_S = WRITE_DELAY_S + 2.0
+
+
+def _config_args(total_steps: int) -> list[str]:
+    sets = {
+        "ppo.total_env_steps": total_steps,
+        "logging.checkpoint_every_min": INTERVAL_S / 60,
+        "logging.log_every_updates": 2,
+        "logging.keep_checkpoints": 3,
+    }
+    return [arg for key, value in sets.items() for arg in ("--set", f"{key}={value}")]
+
+
+def fcg_ls_status(root: Path, run_id: str) -> str:
+    out = subprocess.run(
+        [*FCG, "runs", "ls", "--root", str(root)], capture_output=True, text=True, timeout=60,
+        env={**os.environ, "COLUMNS": "250"},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    row = next(line for line in out.stdout.splitlines() if run_id in line)
+    return row
+
+
+def check_checkpoints(folder: Path) -> list[int]:
+    """Load every checkpoint (CRC of each member, metadata, declared shapes); their env steps."""
+    steps = []
+    for path in list_checkpoints(folder):
+        with np.load(path) as data:
+            meta = json.loads(data["__meta__"].tobytes().decode())
+        template = [jax.ShapeDtypeStruct(tuple(leaf["shape"]), leaf["dtype"]) for leaf in meta["leaves"]]
+        _, loaded_meta = load_checkpoint(path, template)
+        steps.append(int(loaded_meta["env_steps"]))
+    return steps
+
+
+def check_metrics(run_dir: Path) -> list[dict]:
+    """Every metrics line parses; only a torn last line may be skipped (with its warning)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        records = read_metrics(run_dir)
+    assert all("partial last line" in str(w.message) for w in caught), [str(w.message) for w in caught]
+    return records
+
+
+def newest_checkpoint_meta(folder: Path) -> dict | None:
+    paths = list_checkpoints(folder)
+    if not paths:
+        return None
+    with np.load(paths[-1]) as data:
+        return json.loads(data["__meta__"].tobytes().decode())
+
+
+@dataclass
+class Kill:
+    moment: str  # "random" or "checkpoint-write"
+    after_s: float
+    lost_s: float  # training wall time between the newest checkpoint and the last logged step
+    lost_steps: int
+    torn_line: bool
+
+
+def _wait_for(pred, proc: subprocess.Popen, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            return False
+        if pred():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def _this_process_checkpointed(folder: Path, since_wall: float) -> bool:
+    paths = list_checkpoints(folder)
+    return bool(paths) and paths[-1].stat().st_mtime > since_wall
+
+
+def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: int) -> list[Kill]:
+    """Kill one process per entry of ``moments`` (after resuming the previous), then finish.
+
+    ``random``: 0-12 s after the process registered (import, compile, training alike);
+    ``after-checkpoint``: 0-1 interval after its first checkpoint; ``checkpoint-write``: while
+    a checkpoint's temp file is being written.
+    """
+    rng = random.Random(seed)
+    kills = len(moments)
+    root = tmp_path / "runs"
+    env = {**os.environ, "FCG_TEST_CHECKPOINT_DELAY_S": str(WRITE_DELAY_S), "COLUMNS": "200"}
+    first = ["train", "--preset", "toy", "--root", str(root), "--name", "killed", *_config_args(total_steps)]
+    run_id = None
+    log: list[Kill] = []
+    for i in range(kills + 1):
+        moment = moments[i] if i < kills else "none"
+        resume_from = (list_checkpoints(root / run_id / "checkpoints") or [None])[-1] if run_id else None
+        started_wall = time.time()
+        cli = SLOW_FCG if moment == "checkpoint-write" else FCG  # slowed writes only where the kill needs it
+        cmd = [*cli, *first] if run_id is None else [*cli, "train", "--resume", run_id, "--root", str(root)]
+        started = time.monotonic()
+        log_path = tmp_path / f"process-{i:02d}.log"
+        with open(log_path, "w") as out:
+            proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, text=True, env=env)
+        try:
+            if run_id is None:
+                assert _wait_for(lambda: Registry(root).ids(), proc, 120), "no run folder"
+                run_id = Registry(root).ids()[0]
+            run_dir = root / run_id
+            if i == kills:  # the last process runs to the end
+                proc.wait(timeout=600)
+                assert proc.returncode == 0, log_path.read_text()
+                break
+
+            def alive_and_registered(run_dir=run_dir, proc=proc):
+                try:
+                    return json.loads((run_dir / "meta.json").read_text()).get("pid") == proc.pid
+                except (OSError, json.JSONDecodeError):
+                    return False
+
+            if moment == "checkpoint-write":
+                # wait until this process has logged, then for its temp checkpoint file
+                assert _wait_for(alive_and_registered, proc, 120), "trainer never started"
+                row = fcg_ls_status(root, run_id)
+                assert " running " in row and "stale" not in row, row
+                assert _wait_for(lambda d=run_dir: any(d.glob("checkpoints/.ckpt-*.tmp")), proc, 60), (
+                    "never saw a checkpoint being written"
+                )
+                time.sleep(rng.uniform(0.0, 0.8 * WRITE_DELAY_S))
+            else:
+                assert _wait_for(alive_and_registered, proc, 120), "trainer never started"
+                row = fcg_ls_status(root, run_id)
+                assert " running " in row and "stale" not in row, row
+                if moment == "after-checkpoint":
+                    assert _wait_for(
+                        lambda d=run_dir, t=started_wall: _this_process_checkpointed(d / "checkpoints", t),
+                        proc,
+                        120,
+                    ), "no checkpoint written"
+                    time.sleep(rng.uniform(0.0, INTERVAL_S))
+                else:
+                    time.sleep(rng.uniform(0.0, 12.0))
+            assert proc.poll() is None, f"the trainer ended before the kill: {log_path.read_text()}"
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(timeout=30)
+            after = time.monotonic() - started
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        # --- the state a kill leaves
+        said = re.search(r"resumed from (ckpt-\d+\.npz)", log_path.read_text())
+        if said and resume_from is not None:
+            assert said.group(1) == resume_from.name, "did not resume from the newest checkpoint"
+        steps = check_checkpoints(run_dir / "checkpoints")
+        assert steps == sorted(steps)
+        text = (run_dir / "metrics.jsonl").read_text() if (run_dir / "metrics.jsonl").exists() else ""
+        torn = bool(text) and not text.endswith("\n")
+        records = check_metrics(run_dir)
+        meta = json.loads((run_dir / "meta.json").read_text())  # parses: never half-written
+        if meta.get("status") == "running":
+            assert "stale" in fcg_ls_status(root, run_id)
+        newest = newest_checkpoint_meta(run_dir / "checkpoints")
+        lost_s, lost_steps = 0.0, 0
+        if newest is not None and records:
+            last = records[-1]
+            lost_steps = max(0, last["step"] - int(newest["env_steps"]))
+            lost_s = max(0.0, float(last["wall_time"]) - float(newest["wall_time"]))
+            assert lost_s <= INTERVAL_S + SLACK_S, (lost_s, last, newest)
+        log.append(Kill(moment, after, lost_s, lost_steps, torn))
+    # --- the end: finished, the record is whole
+    meta = json.loads((root / run_id / "meta.json").read_text())
+    assert meta["status"] == "finished"
+    assert "finished" in fcg_ls_status(root, run_id)
+    assert len(meta["resumes"]) == kills
+    records = check_metrics(root / run_id)
+    logged = [r["step"] for r in records if "event" not in r]
+    assert logged == sorted(logged) and len(set(logged)) == len(logged), "metrics rewound wrongly"
+    assert logged[-1] == meta["env_steps"] >= total_steps
+    check_checkpoints(root / run_id / "checkpoints")
+    return log
+
+
+def _report(log: list[Kill], tmp_path: Path) -> None:
+    lines = [
+        f"{k.moment:16s} after {k.after_s:5.1f} s: lost {k.lost_s:4.1f} s / {k.lost_steps:7d} steps"
+        + (" (torn metrics line)" if k.torn_line else "")
+        for k in log
+    ]
+    print("\n".join(lines))
+    (tmp_path / "kills.txt").write_text("\n".join(lines) + "\n")
+
+
+def test_two_kills_then_resume_to_the_end(tmp_path):
+    log = kill_and_resume(tmp_path, ["after-checkpoint", "checkpoint-write"], total_steps=200_000, seed=1)
+    _report(log, tmp_path)
+
+
+@pytest.mark.slow
+def test_twenty_kills_then_resume_to_the_end(tmp_path):
+    moments = ["random", "checkpoint-write", "after-checkpoint"] * 7
+    log = kill_and_resume(tmp_path, moments[:20], total_steps=2_000_000, seed=int(time.time()))
+    _report(log, tmp_path)
