@@ -178,6 +178,8 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=30)
             after = time.monotonic() - started
+            if moment == "checkpoint-write":  # the kill landed inside the write: its temp file is left
+                assert list(run_dir.glob("checkpoints/.ckpt-*.tmp"))
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -212,6 +214,7 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
     assert logged == sorted(logged) and len(set(logged)) == len(logged), "metrics rewound wrongly"
     assert logged[-1] == meta["env_steps"] >= total_steps
     check_checkpoints(root / run_id / "checkpoints")
+    assert not list((root / run_id / "checkpoints").glob(".*.tmp"))  # resumes clear what kills left
     return log
 
 

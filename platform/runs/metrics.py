@@ -18,6 +18,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from fcg.errors import OutputError
 from fcg.runs.registry import now_iso
 
 METRICS_FILE = "metrics.jsonl"
@@ -43,11 +44,20 @@ class MetricsWriter:
             self._tb = SummaryWriter(logdir=str(run_dir), flush_secs=30)
 
     def log(self, step: int, metrics: dict[str, Any], wall_time: float | None = None) -> None:
-        record = {"step": int(step), "wall_time": None if wall_time is None else float(wall_time), "time": now_iso()}
+        record = {
+            "step": int(step),
+            "wall_time": None if wall_time is None else float(wall_time),
+            "time": now_iso(),
+        }
         record.update({str(k): _clean(v) for k, v in metrics.items()})
-        self._file.write(json.dumps(record) + "\n")
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        try:
+            self._file.write(json.dumps(record) + "\n")
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        except OSError as exc:  # disk full: name the file (a torn last line is skipped by the reader)
+            raise OutputError(
+                exc.errno, f"{self.path}: cannot append ({exc.strerror}); earlier lines are intact"
+            ) from exc
         if self._tb is not None:
             for key, value in record.items():
                 if key in ("step", "time", "wall_time"):
@@ -56,17 +66,35 @@ class MetricsWriter:
                     self._tb.add_scalar(key, value, global_step=int(step), walltime=None)
 
     def close(self) -> None:
+        """Close both files; a storage fault becomes an OutputError naming the file, after both are closed."""
+        error = None
         if not self._file.closed:
-            self._file.close()
+            try:
+                self._file.close()  # retries what a failed write left in the buffer
+            except OSError as exc:
+                error = OutputError(exc.errno, f"{self.path}: cannot append ({exc.strerror})")
         if self._tb is not None:
-            self._tb.close()
-            self._tb = None
+            tb, self._tb = self._tb, None
+            try:
+                tb.close()
+            except OSError as exc:  # tensorboardX would retry at exit and print a traceback
+                for writer in tb.all_writers.values():
+                    writer.event_writer._closed = True
+                error = error or OutputError(
+                    exc.errno, f"{self.path.parent}: cannot write TensorBoard events ({exc.strerror})"
+                )
+        if error is not None:
+            raise error
 
     def __enter__(self) -> MetricsWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            self.close()
+        except OutputError:
+            if exc_type is None:
+                raise  # otherwise the error that ended the block is the one to report
 
 
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:

@@ -19,6 +19,7 @@ and renamed into place, so it is complete or absent.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import json
 import os
@@ -62,7 +63,7 @@ def new_run_id(when: datetime | None = None) -> str:
 
 def validate_name(name: str, what: str = "run name") -> str:
     """Names become parts of paths and table cells: no separators, no traversal, no control chars."""
-    if not _NAME_RE.match(name or ""):
+    if not _NAME_RE.fullmatch(name or ""):  # fullmatch: `$` alone accepts a trailing newline
         raise RunError(
             f"invalid {what} {name!r}: use 1-64 letters, digits, '.', '_' or '-', starting with a letter or digit"
         )
@@ -193,10 +194,12 @@ class Run:
         try:
             yield self
         except KeyboardInterrupt:
-            self.finish("interrupted")
+            with contextlib.suppress(OSError):  # a full or read-only disk must not hide the first error
+                self.finish("interrupted")
             raise
         except BaseException:
-            self.finish("failed", error=traceback.format_exc())
+            with contextlib.suppress(OSError):
+                self.finish("failed", error=traceback.format_exc())
             raise
         else:
             self.finish("finished")
@@ -303,7 +306,7 @@ class Registry:
     def ids(self) -> list[str]:
         if not self.root.is_dir():
             return []
-        return sorted(p.name for p in self.root.iterdir() if p.is_dir() and _ID_RE.match(p.name))
+        return sorted(p.name for p in self.root.iterdir() if p.is_dir() and _ID_RE.fullmatch(p.name))
 
     def list(self) -> list[Run]:
         return [Run(self.root / i) for i in self.ids()]

@@ -27,6 +27,7 @@ from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import ppo
 from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
+from fcg.utils.atomic import remove_temp_files
 
 
 def env_factory(config: Config):
@@ -191,6 +192,8 @@ def train(
     )(k_init)
     scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
     update, wall_offset, checkpoint_path = 0, 0.0, None
+    if resume:
+        remove_temp_files(run.checkpoints)  # a checkpoint write the kill cut short
     if resume and not list_checkpoints(run.checkpoints):  # killed before its first checkpoint
         console.print("[yellow]warning: no checkpoint yet: starting the run over[/yellow]")
         truncate_metrics(run.path, -1)

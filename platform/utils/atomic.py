@@ -82,6 +82,16 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
     _fsync_dir(path.parent)
 
 
+def remove_temp_files(folder: str | Path) -> list[Path]:
+    """Delete the temp files a killed writer left in ``folder`` (``.<name>.*.tmp``); only call it
+    where no other process writes (e.g. a resumed run, which refuses to start while its run is alive)."""
+    folder = Path(folder)
+    removed = [p for p in folder.glob(".*.tmp") if p.is_file()] if folder.is_dir() else []
+    for p in removed:
+        p.unlink(missing_ok=True)
+    return removed
+
+
 def write_text(path: str | Path, text: str) -> None:
     with atomic_open(path, "w") as f:
         f.write(text)
