@@ -142,7 +142,9 @@ def test_annotation_app_never_writes_outside_the_dataset(tmp_path):
 
     root = make_dataset(tmp_path / "ds", instances=("mug/mug_000",))
     victim = tmp_path / "victim.json"
-    victim_text = json.dumps({"constraint": {"index_tip": [0.0, 0.0, 0.05], "hand_quat": [1.0, 0.0, 0.0, 0.0]}})
+    victim_text = json.dumps(
+        {"constraint": {"index_tip": [0.0, 0.0, 0.05], "hand_quat": [1.0, 0.0, 0.0, 0.0]}}
+    )
     victim.write_text(victim_text)  # a valid grasp, so the app loads it through the link
     (root / "mug" / "mug_000" / "grasps.json").symlink_to(victim)
     outside_before = {k: v for k, v in snapshot(tmp_path).items() if not k.startswith("ds")}
