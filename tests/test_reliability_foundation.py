@@ -111,3 +111,14 @@ def test_importer_refuses_meshes_above_its_face_limit(tmp_path, monkeypatch):
     monkeypatch.setattr(mesh_io, "MAX_FACES", 11)
     with pytest.raises(DatasetError, match=r"box.obj: 12 triangles, more than the importer takes \(11\)"):
         mesh_io.import_mesh(path)
+
+
+def test_mesh_with_flipped_faces_imports(tmp_path):
+    """fix_winding needs networkx, which was no dependency: a flipped face crashed the import."""
+    box = trimesh.creation.box((0.12, 0.06, 0.04))
+    faces = np.asarray(box.faces).copy()
+    faces[[0, 5]] = faces[[0, 5]][:, ::-1]
+    path = tmp_path / "flipped.obj"
+    trimesh.Trimesh(box.vertices, faces, process=False).export(path)
+    imported = mesh_io.import_mesh(path)
+    assert imported.mesh.is_winding_consistent and imported.mesh.volume == pytest.approx(0.12 * 0.06 * 0.04)
