@@ -62,6 +62,7 @@ def _wait_for_checkpoints(root: Path, proc: subprocess.Popen, count: int) -> Pat
     raise AssertionError(f"no checkpoint appeared (exit {proc.poll()})")
 
 
+@pytest.mark.slow  # 40-70 s: two training processes
 def test_disk_full_mid_run_then_resume(tmp_path, mounts):
     disk = tmp_path / "disk"
     disk.mkdir()
