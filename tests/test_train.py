@@ -1,6 +1,7 @@
 """The trainer end to end on the toy task: it learns, and a split run ends where an unsplit one does."""
 
 import json
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -49,7 +50,8 @@ def _steps(run):
 
 def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     """Tolerance: same update count, env steps and curriculum stage exactly; the final logged
-    training success within 0.1 of each other (resumes re-reset the envs, so episodes differ)."""
+    training success within 0.1 and episode length within 30 % of each other (resumes re-reset
+    the envs, so the episodes differ)."""
     config = _config(tmp_path, "ppo.total_env_steps=30720")  # 30 updates of 64 x 16
     registry = Registry(tmp_path)
     whole = registry.create(config, name="whole")
@@ -63,9 +65,16 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     b = parts[-1]
     assert (b.updates, b.env_steps, b.stage) == (a.updates, a.env_steps, a.stage) == (30, 30720, 1)
     assert abs(b.last_metrics["train/success"] - a.last_metrics["train/success"]) <= 0.1
+    length_a, length_b = a.last_metrics["train/episode_length"], b.last_metrics["train/episode_length"]
+    assert abs(length_b - length_a) <= 0.3 * length_a, (length_a, length_b)
     # the metrics file reads as one run: increasing steps, no record repeated, same last step
     steps = _steps(split)
     assert steps == sorted(set(steps)) and steps[-1] == _steps(whole)[-1] == 30720
+    # the logged names other tools rely on: per category, per instance, per reward term
+    last = [r for r in whole.metrics() if "train/success" in r][-1]
+    for key in ("train/success/drill", "train/success/mug", "train/success_instance/spray_bottle_01",
+                "reward/r_hp", "reward/r_T", "curriculum/stage", "loss/kl", "train/lr", "perf/steps_per_s"):  # fmt: skip
+        assert key in last, key
     # the curriculum advanced exactly once in the split run's record too
     events = [r for r in split.metrics() if r.get("event") == "curriculum_advance"]
     assert len(events) == 1
@@ -79,8 +88,8 @@ def _fcg(*args):
     assert exc.value.code == 0
 
 
-def test_cli_time_limit_resume_and_eval(tmp_path):
-    root = str(tmp_path)
+def test_cli_time_limit_resume_of_a_copied_folder_and_eval(tmp_path):
+    root = str(tmp_path / "here")
     base = [
         "--preset",
         "toy",
@@ -95,15 +104,20 @@ def test_cli_time_limit_resume_and_eval(tmp_path):
     run = Registry(root).get("cli")
     meta = run.meta()
     assert meta["status"] == "interrupted" and meta["updates"] == 1
-    _fcg("train", "--resume", "cli", "--root", root)
-    meta = run.meta()
+    # continue it "on another machine": a copy of the folder, resumed by its path
+    copy = tmp_path / "elsewhere" / run.id
+    shutil.copytree(run.path, copy)
+    _fcg("train", "--resume", str(copy))
+    meta = json.loads((copy / "meta.json").read_text())
     assert meta["status"] == "finished" and meta["updates"] == 6 and meta["env_steps"] == 6144
-    _fcg("eval", "cli", "--root", root, "--attempts", "3")
-    results = json.loads((run.eval_dir / "results.json").read_text())
+    checkpoint = list_checkpoints(copy / "checkpoints")[-1]
+    _fcg("eval", str(checkpoint), "--attempts", "3")
+    results = json.loads((copy / "eval" / "results.json").read_text())
+    assert results["checkpoint"] == checkpoint.name and results["env_steps"] == 6144
     assert set(results["splits"]) == {"train", "test"}
     assert results["splits"]["train"]["categories"]["all"]["n"] == 3 * 6  # 6 train objects
     assert results["splits"]["test"]["categories"]["all"]["n"] == 3 * 3  # 3 unseen objects
-    assert (run.eval_dir / "results.md").read_text().startswith("# Evaluation of run")
+    assert (copy / "eval" / "results.md").read_text().startswith("# Evaluation of run")
 
 
 def test_resume_rejects_overrides(tmp_path):
@@ -136,7 +150,7 @@ def test_stage_reaches_the_env(tmp_path):
 
     config = _config(tmp_path)
     env = make_env(config)
-    carry = ppo.set_stage(ppo.start_carry(env, jax.random.PRNGKey(0), 0), 1)
+    carry = jax.jit(lambda k: ppo.set_stage(ppo.start_carry(env, k, 0), 1))(jax.random.PRNGKey(0))
     assert np.all(np.asarray(carry.env_state.info["stage"]) == 1)
-    state = env.step(carry.env_state, jnp.zeros((env.num_envs, env.action_size)))
+    state = jax.jit(env.step)(carry.env_state, jnp.zeros((env.num_envs, env.action_size)))
     assert np.all(np.asarray(state.info["stage"]) == 1)
