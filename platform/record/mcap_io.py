@@ -12,6 +12,7 @@ Layout of one file (topics, schema names; every message JSON):
   hand pose + joints + the ghost hand's body poses; constraint: index-tip point + hand orientation).
 - ``/fcg/sdf_points`` ``fcg.PointValues``: per step, the SDF query points and their signed distances.
 - ``/fcg/hold_points`` ``fcg.Points``; ``/fcg/curriculum`` ``fcg.Stage``.
+- ``/markers`` ``foxglove.SceneUpdate``: per step, those points as spheres for Foxglove's 3D panel.
 - metadata record ``fcg.recording``: run id, checkpoint, dataset hash, object instance, seed,
   format version, control dt.
 
@@ -113,6 +114,7 @@ TOPICS: dict[str, str] = {
     "/fcg/sdf_points": "fcg.PointValues",
     "/fcg/hold_points": "fcg.Points",
     "/fcg/curriculum": "fcg.Stage",
+    "/markers": fx.SCENE_UPDATE,
 }
 
 
@@ -239,6 +241,26 @@ class EpisodeWriter:
         self._ghost_cache = (key, ghost)
         return ghost
 
+    def _target_message(self, target: Mapping[str, Any]) -> dict[str, Any]:
+        kind = target.get("kind")
+        if kind == "explicit":
+            msg = {
+                "kind": kind,
+                "hand_pos": _floats(target["hand_pos"]),
+                "hand_quat": _floats(target["hand_quat"]),
+                "joints": _floats(target["joints"]),
+            }
+            msg["ghost"] = self._ghost(msg)
+            return msg
+        if kind == "constraint":
+            return {
+                "kind": kind,
+                "index_tip": _floats(target["index_tip"]),
+                "hand_quat": _floats(target["hand_quat"]),
+                "ghost": None,
+            }
+        raise ValueError(f"target kind must be 'explicit' or 'constraint', got {kind!r}")
+
     def add_step(
         self,
         *,
@@ -295,7 +317,7 @@ class EpisodeWriter:
             )
             messages["/fcg/reward"] = {**ids, "total": _floats([total])[0], "terms": terms}
         if target is not None:
-            messages["/fcg/target_grasp"] = {**ids, **_target_message(target, self)}
+            messages["/fcg/target_grasp"] = {**ids, **self._target_message(target)}
         if sdf_points is not None:
             if sdf_distances is None:
                 raise ValueError("sdf_points need sdf_distances")
@@ -317,6 +339,12 @@ class EpisodeWriter:
             )
         for topic, message in messages.items():
             self._write(topic, t, message)
+        target_point = None
+        if target is not None:
+            target_point = target["index_tip"] if target["kind"] == "constraint" else target["hand_pos"]
+        markers = _markers(t, sdf_points, sdf_distances, hold_points, target_point)
+        if markers["entities"]:
+            self._write("/markers", t, markers)
         self._step += 1
 
     def add_mj_step(self, data: Any, **fields: Any) -> None:
@@ -344,25 +372,25 @@ class EpisodeWriter:
         self._stack.__exit__(RecordingError, RecordingError("aborted"), None)
 
 
-def _target_message(target: Mapping[str, Any], writer: EpisodeWriter) -> dict[str, Any]:
-    kind = target.get("kind")
-    if kind == "explicit":
-        msg = {
-            "kind": kind,
-            "hand_pos": _floats(target["hand_pos"]),
-            "hand_quat": _floats(target["hand_quat"]),
-            "joints": _floats(target["joints"]),
-        }
-        msg["ghost"] = writer._ghost(msg)
-        return msg
-    if kind == "constraint":
-        return {
-            "kind": kind,
-            "index_tip": _floats(target["index_tip"]),
-            "hand_quat": _floats(target["hand_quat"]),
-            "ghost": None,
-        }
-    raise ValueError(f"target kind must be 'explicit' or 'constraint', got {kind!r}")
+def _markers(
+    t_ns: int, sdf_points: Any, sdf_distances: Any, hold_points: Any, target_point: Any
+) -> dict[str, Any]:
+    """The step's points as a ``foxglove.SceneUpdate``, so Foxglove's 3D panel shows them too
+    (SDF points coloured by signed distance, hold points, the target point)."""
+    entities = []
+    if sdf_points is not None:
+        rgb = fx.signed_distance_colors(np.asarray(sdf_distances, dtype=np.float64).reshape(-1)) / 255.0
+        points = np.asarray(sdf_points, dtype=np.float64).reshape(-1, 3)
+        entities.append(fx.point_markers(t_ns, "sdf_points", points, np.c_[rgb, np.ones(len(rgb))]))
+    if hold_points is not None:
+        points = np.asarray(hold_points, dtype=np.float64).reshape(-1, 3)
+        entities.append(
+            fx.point_markers(t_ns, "hold_points", points, np.tile(fx.HOLD_RGBA, (len(points), 1)))
+        )
+    if target_point is not None:
+        points = np.asarray(target_point, dtype=np.float64).reshape(1, 3)
+        entities.append(fx.point_markers(t_ns, "target", points, np.array([fx.TARGET_RGBA])))
+    return {"deletions": [], "entities": entities}
 
 
 @dataclass
@@ -403,18 +431,13 @@ class Recording:
     truncated: bool
 
 
-def _open_records(path: Path):
-    from mcap.stream_reader import StreamReader
-
-    return StreamReader(open(path, "rb"), record_size_limit=1 << 30)  # noqa: SIM115 (closed by the caller)
-
-
 def read_recording(path: str | Path) -> Recording:
     """Read every episode of ``path``. A truncated file yields its intact steps and a
     :class:`RecordingTruncatedWarning`; a file that is not an fcg MCAP raises :class:`RecordingError`."""
     import zstandard
     from mcap.exceptions import EndOfFile, InvalidMagic, McapError
     from mcap.records import Channel, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
 
     path = Path(path)
     if not path.is_file():
@@ -424,40 +447,42 @@ def read_recording(path: str | Path) -> Recording:
     metadata: dict[str, str] | None = None
     messages: list[tuple[str, int, dict[str, Any]]] = []
     complete = False
-    reader = _open_records(path)
     try:
-        for record in reader.records:
-            if isinstance(record, Schema):
-                if record.name not in SCHEMAS:
-                    raise RecordingError(f"{path}: unknown schema {record.name!r}")
-                schemas[record.id] = record.name
-            elif isinstance(record, Channel):
-                expected = TOPICS.get(record.topic)
-                if (
-                    expected is None
-                    or schemas.get(record.schema_id) != expected
-                    or record.message_encoding != "json"
-                ):
-                    raise RecordingError(
-                        f"{path}: unknown channel {record.topic!r} "
-                        f"(schema {schemas.get(record.schema_id)!r}, {record.message_encoding})"
-                    )
-                topics[record.id] = record.topic
-            elif isinstance(record, Metadata) and record.name == METADATA_NAME:
-                metadata = dict(record.metadata)
-            elif isinstance(record, Message):
-                messages.append((topics[record.channel_id], record.log_time, json.loads(record.data)))
-            elif isinstance(record, Footer):
-                complete = True
+        with open(path, "rb") as stream:
+            for record in StreamReader(stream, record_size_limit=1 << 30).records:
+                if isinstance(record, Schema):
+                    if record.name not in SCHEMAS:
+                        raise RecordingError(f"{path}: unknown schema {record.name!r}")
+                    schemas[record.id] = record.name
+                elif isinstance(record, Channel):
+                    expected = TOPICS.get(record.topic)
+                    if (
+                        expected is None
+                        or schemas.get(record.schema_id) != expected
+                        or record.message_encoding != "json"
+                    ):
+                        raise RecordingError(
+                            f"{path}: unknown channel {record.topic!r} "
+                            f"(schema {schemas.get(record.schema_id)!r}, {record.message_encoding})"
+                        )
+                    topics[record.id] = record.topic
+                elif isinstance(record, Metadata) and record.name == METADATA_NAME:
+                    metadata = dict(record.metadata)
+                elif isinstance(record, Message):
+                    topic = topics[record.channel_id]
+                    if topic != "/markers":  # derived from the /fcg topics, for Foxglove only
+                        messages.append((topic, record.log_time, json.loads(record.data)))
+                elif isinstance(record, Footer):
+                    complete = True
     except InvalidMagic as exc:
-        raise RecordingError(f"{path}: not an MCAP file (bad magic)") from exc
+        if metadata is None:  # at the start: not an MCAP file; at the end: a cut-off trailing magic
+            raise RecordingError(f"{path}: not an MCAP file (bad magic)") from exc
+        complete = False
     except (EndOfFile, McapError, struct.error, zstandard.ZstdError, ValueError, KeyError) as exc:
-        if isinstance(exc, RecordingError):
-            raise
+        # the file ends mid-record or mid-chunk: keep what was read before (a crash while writing)
         if metadata is None:
             raise RecordingError(f"{path}: unreadable before its metadata ({exc})") from exc
-    finally:
-        reader._stream._stream.close()
+        complete = False
     if metadata is None:
         raise RecordingError(f"{path}: not an fcg recording (no {METADATA_NAME!r} metadata)")
     frames = json.loads(metadata["frames"])
@@ -465,7 +490,7 @@ def read_recording(path: str | Path) -> Recording:
     if not scene_msgs:
         raise RecordingError(f"{path}: no scene description")
     scene = scene_from_update(scene_msgs[0], frames)
-    episodes, dropped = _assemble(messages, frames[1:], int(round(float(metadata["control_dt"]) * 1e9)))
+    episodes, dropped = _assemble(messages, frames[1:])
     if not complete or dropped:
         warnings.warn(
             f"{path}: file is truncated; read {len(episodes)} episode(s), "
@@ -481,7 +506,7 @@ def read_episodes(path: str | Path) -> list[Episode]:
 
 
 def _assemble(
-    messages: list[tuple[str, int, dict[str, Any]]], frames: list[str], dt_ns: int
+    messages: list[tuple[str, int, dict[str, Any]]], frames: list[str]
 ) -> tuple[list[Episode], int]:
     """Group per-step messages into episodes; keep only the leading steps that have every field."""
     infos: dict[int, dict[str, Any]] = {}
@@ -495,7 +520,7 @@ def _assemble(
             starts[msg["episode"]] = t
         elif topic == "/tf":
             tf_by_time[t] = msg
-        elif topic != "/scene":
+        elif topic not in ("/scene", "/markers"):
             steps.setdefault(msg["episode"], {}).setdefault(msg["step"], {})[topic] = msg
             time_of[(msg["episode"], msg["step"])] = t
     episodes: list[Episode] = []
