@@ -117,6 +117,23 @@ def test_bad_mesh_import_is_refused_and_writes_nothing(name, dataset):
     assert snapshot(home / "datasets") == before
 
 
+@pytest.mark.slow  # two bakes, ~10 s each
+@pytest.mark.parametrize(
+    "name, warning, volume_cm3, method",
+    [("self_intersecting.obj", None, 468.0, "mesh"), ("open_box.obj", "not watertight", None, "sdf_occupancy")],
+)
+def test_handled_meshes_import_with_the_right_volume(name, warning, volume_cm3, method, tmp_path):
+    res = fcg("dataset", "import", str(BAD / "meshes" / name), "--category", "drill", "--name", "h",
+              *FAST_BAKE, home=tmp_path)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert (warning or "warning") in res.stderr if warning else "warning" not in res.stderr
+    meta_path = next((tmp_path / "datasets" / "h" / "drill").glob("*/meta.json"))
+    mass = json.loads(meta_path.read_text())["mass"]
+    assert mass["method"] == method
+    if volume_cm3 is not None:  # crossed boxes: 288 + 288 - 108 overlap
+        assert mass["volume"] * 1e6 == pytest.approx(volume_cm3, rel=1e-4)
+
+
 def test_one_bad_file_among_good_ones_writes_nothing(dataset):
     home, _, _ = dataset
     before = snapshot(home / "datasets")
