@@ -43,10 +43,22 @@ test: setup
 test-all: setup
 	$(PY) -m pytest -q -m ""
 
+# The README's main job, on the embedded default (CPU). What it runs grows with the platform:
+# today the MJX robot env is too slow to step on a CPU (docs/performance.md), so the trainer runs
+# on its own toy task while the dataset, robot and viewer parts run for real.
+DEMO_OUT ?= runs/demo
 demo: setup
+	@mkdir -p $(DEMO_OUT)
 	$(FCG) --version
-	$(FCG) train --preset smoke --dry-run
+	$(FCG) dataset bake --preset smoke
+	$(FCG) dataset validate smoke
+	$(FCG) dataset show drill_000 --name smoke -o $(DEMO_OUT)/drill_000.png
+	$(FCG) robot show --out $(DEMO_OUT)/robot.png
+	$(FCG) train --preset paper-explicit --dry-run --set ppo.num_envs=4096 > $(DEMO_OUT)/paper-explicit.yaml
+	$(FCG) train --preset toy --name demo-toy --tags demo
+	$(FCG) eval demo-toy
 	$(FCG) runs ls
+	@echo "demo outputs: $(DEMO_OUT)/ (dataset sheet, robot render, resolved paper config) and runs/ (the toy run, its eval table)"
 
 # Re-take the viewer screenshots in docs/ (the browser tests, copying their screenshots).
 screenshots: setup
