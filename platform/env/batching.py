@@ -22,14 +22,33 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from fcg.errors import DatasetError
 from mujoco import mjx
+
+from fcg.errors import DatasetError
 
 # Bookkeeping leaves that differ between instances without any effect on JAX physics.
 _NOT_BATCHED = ("._sizes",)
 
 # Mass-dependent leaves: always batched, so a per-episode mass can be written per env.
 MASS_FIELDS = ("body_mass", "body_subtreemass", "body_inertia", "body_invweight0", "dof_invweight0", "dof_M0")
+
+
+def _pad_convex(arrays: list[np.ndarray]) -> list[np.ndarray]:
+    """Bring one ``mesh_convex`` field of every instance to a common shape by repeating entries.
+
+    MJX merges coplanar hull triangles into polygons (``mjx/_src/mesh.py``), so two hulls of the
+    same vertex count can have different face/edge counts and polygon sizes. Repeating the last
+    polygon vertex (as MJX pads polygons itself), the last face with its normal, or the last edge
+    with its face normals adds only duplicate separating-axis candidates: the collision result is
+    unchanged. Vertex counts must still agree (K hulls of V vertices from the bake).
+    """
+    ndim = arrays[0].ndim
+    target = [max(a.shape[d] for a in arrays) for d in range(ndim)]
+    out = []
+    for a in arrays:
+        pad = [(0, t - n) for n, t in zip(a.shape, target, strict=True)]
+        out.append(np.pad(a, pad, mode="edge") if any(p for _, p in pad) else a)
+    return out
 
 
 def _leaves(model: mjx.Model):
@@ -45,8 +64,9 @@ def stack_models(
     Returns ``(stacked, axes, varying)``: ``stacked`` is instance 0's MJX model whose varying
     leaves carry a leading instance axis, ``axes`` the matching pytree of 0 / None, and
     ``varying`` the leaf paths that were stacked. A leaf whose *shape* differs between instances
-    cannot be batched: that is a :class:`DatasetError` naming the instance and the field (usually
-    a hull whose vertices are not in general position, so its face count differs).
+    cannot be batched: that is a :class:`DatasetError` naming the instance and the field (a hull
+    vertex count that differs); convex face/edge arrays are padded to a common shape
+    (:func:`_pad_convex`).
     """
     names = names or [f"instance {i}" for i in range(len(models))]
     puts = [mjx.put_model(m) for m in models]
@@ -65,6 +85,8 @@ def stack_models(
             stacked_leaves.append(leaf)
             axes_leaves.append(None)
             continue
+        if "mesh_convex" in path and not path.endswith(".vert"):
+            arrays = _pad_convex(arrays)
         for i, a in enumerate(arrays):
             if a.shape != arrays[0].shape:
                 raise DatasetError(

@@ -8,9 +8,10 @@ import time
 from pathlib import Path
 
 import typer
-from fcg.errors import FcgError
 from rich.console import Console
 from rich.table import Table
+
+from fcg.errors import FcgError
 
 app = typer.Typer(no_args_is_help=True, help="Measure the speed of the env and other parts.")
 console = Console()

@@ -19,6 +19,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from mujoco import mjx
+from mujoco.mjx._src import support as mjx_support
+
 from fcg.config import CATEGORIES, Config
 from fcg.env import observations as O
 from fcg.env import rewards as R
@@ -38,8 +41,6 @@ from fcg.env.math import (
 )
 from fcg.env.sdf import SdfBank, sdf_query, stack_sdfs
 from fcg.errors import DatasetError, FcgError
-from mujoco import mjx
-from mujoco.mjx._src import support as mjx_support
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 PLACEMENTS = ("near", "far", "full")

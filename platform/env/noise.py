@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+
 from fcg.env.math import axis_angle_to_quat, quat_mul
 
 

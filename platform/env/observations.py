@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
 from fcg.env.math import point_from_frame, pose_in_frame, quat_canonical
 from fcg.env.noise import noisy_position, noisy_quat
 

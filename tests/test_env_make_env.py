@@ -1,0 +1,59 @@
+"""``fcg.env.make_env``: the trainer's entry point builds the MJX env over a baked dataset split."""
+
+import pytest
+
+from fcg.config import load_config
+from fcg.errors import FcgError
+
+FAST_BAKE = [
+    "dataset.instances_per_category=1",
+    "dataset.train_per_category=1",
+    "dataset.coacd.resolution=300",
+    "dataset.coacd.mcts_iterations=10",
+    "dataset.coacd.preprocess_resolution=20",
+    "dataset.sdf.resolution=16",
+]
+
+
+@pytest.fixture(scope="module")
+def config(tmp_path_factory):
+    from fcg.dataset_tools.bake import bake_dataset
+
+    root = tmp_path_factory.mktemp("ds")
+    config = load_config("smoke", [*FAST_BAKE, f"dataset.root={root}"])
+    bake_dataset(config.dataset)
+    return config
+
+
+def test_make_env_builds_the_robot_env_over_the_split(config):
+    from fcg.env import make_env
+
+    env = make_env(config, num_envs=4)
+    assert env.num_envs == 4 and env.action_size == 11
+    assert env.obs_size == 57  # explicit representation (SPEC.md)
+    assert sorted(i.category for i in env.instances) == ["drill", "mug", "spray_bottle"]
+
+
+def test_make_env_refuses_what_it_cannot_do(config, tmp_path):
+    from fcg.env import make_env
+
+    with pytest.raises(FcgError, match="no evaluation mode"):
+        make_env(config, num_envs=4, mode="eval")
+    missing = load_config("smoke", [f"dataset.root={tmp_path / 'nothing'}"])
+    with pytest.raises(FcgError, match="no dataset there"):
+        make_env(missing, num_envs=4)
+
+
+def test_convex_fields_pad_by_repeating_entries():
+    import numpy as np
+
+    from fcg.env.batching import _pad_convex
+
+    a = np.arange(2 * 3 * 3, dtype=float).reshape(2, 3, 3)  # 2 triangles
+    b = np.arange(3 * 4 * 3, dtype=float).reshape(3, 4, 3)  # 3 quads (merged coplanar faces)
+    pa, pb = _pad_convex([a, b])
+    assert pa.shape == pb.shape == (3, 4, 3)
+    np.testing.assert_array_equal(pb, b)
+    np.testing.assert_array_equal(pa[:2, :3], a)
+    np.testing.assert_array_equal(pa[:2, 3], a[:, 2])  # polygon padded with its last vertex
+    np.testing.assert_array_equal(pa[2], pa[1])  # face padded with the last face
