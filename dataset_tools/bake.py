@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+
 from fcg.config import DatasetConfig
 from fcg.dataset_tools import collision as collision_step
 from fcg.dataset_tools.decompose import coacd_params, decompose, mesh_hash

@@ -5,10 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from fcg.config import DatasetConfig, load_config, preset_names
-from fcg.errors import DatasetError
 from rich.console import Console
 from rich.table import Table
+
+from fcg.config import DatasetConfig, load_config, preset_names
+from fcg.errors import DatasetError
 
 app = typer.Typer(no_args_is_help=True, help="Build, import, check and inspect object datasets.")
 console = Console()
@@ -45,8 +46,6 @@ def bake(
     categories: list[str] = typer.Option(None, "--categories", "-c", help="only these categories"),
 ) -> None:
     """Generate and bake the dataset (a no-op for instances that are up to date)."""
-    from fcg.dataset_tools.bake import bake_dataset
-    from fcg.dataset_tools.paths import dataset_root
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -55,6 +54,9 @@ def bake(
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
+
+    from fcg.dataset_tools.bake import bake_dataset
+    from fcg.dataset_tools.paths import dataset_root
 
     config = _resolve(preset, overrides, name, categories)
     console.print(f"dataset [bold]{config.name}[/] at {dataset_root(config)}")

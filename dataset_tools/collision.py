@@ -19,9 +19,10 @@ from pathlib import Path
 import igl
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
 from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_open
-from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 JITTER = 2e-4  # of the hull's extent: ~20 um on a 10 cm hull; far above float32 round-off
 PUSH_OUT = 2e-3  # of the hull's extent, for points added on a face

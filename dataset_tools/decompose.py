@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+
 from fcg.config import CoacdConfig
 from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_open

@@ -16,9 +16,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
 from fcg.dataset_tools.generators import CATEGORIES, GeneratedObject, generate  # noqa: E402
 from fcg.utils.atomic import atomic_open  # noqa: E402
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 _LIGHT = np.array([0.3, -0.6, 0.75]) / np.linalg.norm([0.3, -0.6, 0.75])
 _BASE = {"drill": (0.95, 0.62, 0.15), "spray_bottle": (0.35, 0.65, 0.9), "mug": (0.8, 0.8, 0.75)}
@@ -84,8 +85,9 @@ def render_grid(
 
 def _draw_hand(ax, grasp) -> None:
     """The explicit grasp's hand: phalanx capsules as thick lines, the palm outline, the wrist."""
-    from fcg.robot import hand
     from scipy.spatial.transform import Rotation
+
+    from fcg.robot import hand
 
     rot = Rotation.from_quat(grasp.hand_quat, scalar_first=True).as_matrix()
     pos = np.asarray(grasp.hand_pos)

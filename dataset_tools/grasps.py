@@ -28,10 +28,11 @@ from typing import TYPE_CHECKING, Any
 
 import igl
 import numpy as np
+from scipy.spatial.transform import Rotation
+
 from fcg.errors import DatasetError
 from fcg.robot import hand
 from fcg.utils.atomic import write_json
-from scipy.spatial.transform import Rotation
 
 if TYPE_CHECKING:
     from fcg.dataset_tools.generators import GeneratedObject

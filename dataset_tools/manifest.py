@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from fcg.errors import DatasetError
 from fcg.utils.atomic import write_json
 

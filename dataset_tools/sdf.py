@@ -23,8 +23,9 @@ from pathlib import Path
 import igl
 import numpy as np
 import trimesh
-from fcg.utils.atomic import atomic_open
 from scipy import ndimage
+
+from fcg.utils.atomic import atomic_open
 
 SAMPLES_PER_COMPONENT = 32
 

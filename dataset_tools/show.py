@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+
 from fcg.dataset_tools.collision import hull_meshes, load_collision
 from fcg.dataset_tools.manifest import GRASPS
 from fcg.dataset_tools.sdf import load_sdf
@@ -34,8 +35,9 @@ def contact_sheet(folder: Path, out: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from fcg.dataset_tools.bake import read_visual
     from matplotlib.collections import PolyCollection
+
+    from fcg.dataset_tools.bake import read_visual
 
     meta = json.loads((folder / "meta.json").read_text())
     mesh = read_visual(folder / "visual.obj")

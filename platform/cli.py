@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import sys
 
-import fcg
 import typer
+
+import fcg
 from fcg.errors import FcgError
 
 app = typer.Typer(
@@ -38,8 +39,8 @@ def _root(
 
 def _mount() -> None:
     from fcg.dataset_tools.cli import app as dataset_app
-    from fcg.evaluate.cli import register as register_eval
     from fcg.env.cli import app as bench_app
+    from fcg.evaluate.cli import register as register_eval
     from fcg.robot.cli import app as robot_app
     from fcg.runs.cli import app as runs_app
     from fcg.train.cli import register as register_train

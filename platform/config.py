@@ -93,18 +93,25 @@ class DatasetConfig(Section):
 
 class RobotConfig(Section):
     base_pos: tuple[float, float, float] = Field(
-        (0.1, 0.0, 0.0), description="UR5e base in the world: env.init workspace x 0.35..0.85 lies 0.25..0.75 m in front of it"
+        (0.1, 0.0, 0.0),
+        description="UR5e base in the world: env.init workspace x 0.35..0.85 lies 0.25..0.75 m in front of it",
     )
     table_height: float = Field(0.0, description="table top z in the world frame, metres")
-    arm_kp: float = Field(4000.0, gt=0, description="arm position gain, N m / rad (wrists x0.25); docs/robot.md")
+    arm_kp: float = Field(
+        4000.0, gt=0, description="arm position gain, N m / rad (wrists x0.25); docs/robot.md"
+    )
     arm_kv: float = Field(150.0, ge=0, description="arm actuator damping, N m s / rad (wrists x0.25)")
     hand_kp: float = Field(5.0, gt=0)
     hand_kv: float = Field(0.3, ge=0)
     ik_iterations: int = Field(3, ge=1, le=50)
     ik_damping: float = Field(0.02, gt=0)
-    table_min: tuple[float, float] = Field((0.0, -0.6), description="table top x, y extent (world); off it = fell")
+    table_min: tuple[float, float] = Field(
+        (0.0, -0.6), description="table top x, y extent (world); off it = fell"
+    )
     table_max: tuple[float, float] = Field((1.1, 0.6))
-    hand_length: float = Field(0.19, gt=0, description="wrist to middle fingertip, metres (hp_prox); = fcg.robot.hand.HAND_LENGTH")
+    hand_length: float = Field(
+        0.19, gt=0, description="wrist to middle fingertip, metres (hp_prox); = fcg.robot.hand.HAND_LENGTH"
+    )
 
 
 # --------------------------------------------------------------------------- env

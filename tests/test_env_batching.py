@@ -7,9 +7,10 @@ import mujoco
 import numpy as np
 import pytest
 from env_standin import random_hulls
+from mujoco import mjx
+
 from fcg.env.batching import instance_model, stack_models, with_object_mass
 from fcg.errors import DatasetError
-from mujoco import mjx
 
 
 def _object_scene(hulls, density=1000.0):

@@ -10,6 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 from env_standin import build_scene, standin_instance
+
 from fcg.config import load_config
 from fcg.env.env import Env, load_instance, load_split
 from fcg.env.math import pose_from_frame, quat_conj, quat_mul, quat_rotate, quat_to_rotvec

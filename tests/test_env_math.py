@@ -4,10 +4,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
+
 from fcg.env import math as m
 from fcg.env.noise import noisy_position, noisy_quat
 from fcg.env.sdf import sdf_query, stack_sdfs
-from scipy.spatial.transform import Rotation
 
 RNG = np.random.default_rng(0)
 

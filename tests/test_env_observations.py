@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
 from fcg.config import NoiseConfig
 from fcg.env import math as m
 from fcg.env import observations as O

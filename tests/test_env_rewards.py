@@ -3,6 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
 from fcg.env import rewards as R
 
 DT = 1 / 30

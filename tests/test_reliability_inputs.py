@@ -120,7 +120,10 @@ def test_bad_mesh_import_is_refused_and_writes_nothing(name, dataset):
 @pytest.mark.slow  # two bakes, ~10 s each
 @pytest.mark.parametrize(
     "name, warning, volume_cm3, method",
-    [("self_intersecting.obj", None, 468.0, "mesh"), ("open_box.obj", "not watertight", None, "sdf_occupancy")],
+    [
+        ("self_intersecting.obj", None, 468.0, "mesh"),
+        ("open_box.obj", "not watertight", None, "sdf_occupancy"),
+    ],
 )
 def test_handled_meshes_import_with_the_right_volume(name, warning, volume_cm3, method, tmp_path):
     res = fcg("dataset", "import", str(BAD / "meshes" / name), "--category", "drill", "--name", "h",

@@ -161,7 +161,10 @@ def test_resolve_sources_for_files_and_runs(tmp_path):
 def test_cli_reports_bad_input_as_one_line(tmp_path, capsys):
     from fcg.cli import main
 
-    for argv in (["view", str(tmp_path / "missing.mcap")], ["dataset", "annotate", str(tmp_path / "no_dataset")]):
+    for argv in (
+        ["view", str(tmp_path / "missing.mcap")],
+        ["dataset", "annotate", str(tmp_path / "no_dataset")],
+    ):
         with pytest.raises(SystemExit) as exit_info:
             main(argv)
         assert exit_info.value.code == 2

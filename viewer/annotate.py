@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from fcg.dataset_tools.grasps import ConstraintGrasp, ExplicitGrasp, Grasps, load_grasps, save_grasps
 from fcg.errors import DatasetError, FcgError
 from fcg.record.hand import MjHand

@@ -20,6 +20,7 @@ TERMS = ("r_hp", "r_hr", "r_hj", "r_ip", "r_reach", "r_hold", "r_orient", "r_MP"
 
 def main(argv: list[str] | None = None) -> None:
     import mujoco
+
     from fcg.config import RobotConfig
     from fcg.record import EpisodeWriter, read_recording
     from fcg.robot.model import robot_spec

@@ -27,7 +27,9 @@ def view(
 
 
 def annotate(
-    dataset: str = typer.Argument(..., help="dataset name or folder (<category>/<instance>/visual.obj, sdf.npz)"),
+    dataset: str = typer.Argument(
+        ..., help="dataset name or folder (<category>/<instance>/visual.obj, sdf.npz)"
+    ),
     instance: str = typer.Option(None, "--instance", help="category/instance or a unique instance name"),
     hand_xml: Path = typer.Option(
         None,

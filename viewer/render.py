@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from fcg.record.poses import compose
 from fcg.record.scene import Geom, SceneDescription, geom_mesh
 

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+
 from fcg.errors import RecordingError
 from fcg.record import Episode, Recording, read_recording
 from fcg.record.foxglove import signed_distance_colors

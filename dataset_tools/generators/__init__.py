@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
+
 from fcg.errors import DatasetError
 
 from . import csg, drill, mug, spray_bottle

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from fcg.errors import RecordingError
 from fcg.record.poses import compose, mat_to_quat, relative
 

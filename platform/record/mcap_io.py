@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from fcg.errors import RecordingError
 from fcg.record import foxglove as fx
 from fcg.record.scene import (

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
 from fcg.errors import RecordingError
 from fcg.record import foxglove as fx
 
