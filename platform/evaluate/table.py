@@ -70,6 +70,14 @@ def _wilson(cell: dict[str, Any] | None) -> str:
     return f"[{100 * cell['wilson_low']:.1f}, {100 * cell['wilson_high']:.1f}] (n={cell['n']})"
 
 
+def _category_rows(categories, columns, splits, cell) -> list[str]:
+    """One Markdown row per category: its label, then ``cell(stats)`` for every split column."""
+    return [
+        f"| {_label(cat)} | " + " | ".join(cell(splits[s]["categories"].get(cat)) for s in columns) + " |"
+        for cat in categories
+    ]
+
+
 def markdown(results: dict[str, Any]) -> str:
     splits = results["splits"]
     columns = [s for s in ("train", "test") if s in splits]
@@ -88,12 +96,7 @@ def markdown(results: dict[str, Any]) -> str:
         f"| {title} | " + " | ".join(columns) + " |",
         "|---|" + "---|" * len(columns),
     ]
-    for cat in categories:
-        lines.append(
-            f"| {_label(cat)} | "
-            + " | ".join(_cell(splits[s]["categories"].get(cat)) for s in columns)
-            + " |"
-        )
+    lines += _category_rows(categories, columns, splits, _cell)
     lines += [
         "",
         "† fewer than 5 successes or failures: the normal approximation is unreliable there; "
@@ -104,12 +107,7 @@ def markdown(results: dict[str, Any]) -> str:
         "| category | " + " | ".join(columns) + " |",
         "|---|" + "---|" * len(columns),
     ]
-    for cat in categories:
-        lines.append(
-            f"| {_label(cat)} | "
-            + " | ".join(_wilson(splits[s]["categories"].get(cat)) for s in columns)
-            + " |"
-        )
+    lines += _category_rows(categories, columns, splits, _wilson)
     for s in columns:
         lines += ["", f"Per object ({s}), pre-grasp reached in {100 * splits[s]['pregrasp_rate']:.1f} % of attempts:", "",
                   "| object | success |", "|---|---|"]  # fmt: skip
