@@ -19,7 +19,16 @@ if __name__ == "platform":  # imported under the stdlib's name, not as fcg
     _sys.modules["platform"] = _module
     _spec.loader.exec_module(_module)
 else:
+    import os as _os
     from importlib.metadata import PackageNotFoundError, version
+
+    # XLA's CPU fusion emitters (jaxlib 0.10.2) run MJX kinematics with a traced model about
+    # 30,000x slower than without them: 85 s against 3 ms per call on the robot scene, measured
+    # 13 Dec 2026 (docs/performance.md). The flag only concerns the CPU backend, and must be in
+    # the environment before JAX starts its backend, hence here, at the package's first import.
+    _CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
+    if "xla_cpu_use_fusion_emitters" not in _os.environ.get("XLA_FLAGS", ""):
+        _os.environ["XLA_FLAGS"] = f"{_os.environ.get('XLA_FLAGS', '')} {_CPU_FLAG}".strip()
 
     try:
         __version__ = version("fcg")

@@ -4,6 +4,8 @@ import os
 
 import pytest
 
+import fcg  # noqa: F401  (sets the CPU XLA flag before JAX starts; see platform/__init__.py)
+
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
