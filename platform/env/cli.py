@@ -40,9 +40,11 @@ def bench_env(env, steps: int, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     state = jax.block_until_ready(step(state, actions[0]))
     t_compile = time.perf_counter() - t0
+    nan_resets = state.metrics["nan_reset"].sum()
     t0 = time.perf_counter()
     for i in range(steps):
         state = step(state, actions[i + 1])
+        nan_resets = nan_resets + state.metrics["nan_reset"].sum()
     jax.block_until_ready(state)
     elapsed = time.perf_counter() - t0
     return {
@@ -55,11 +57,23 @@ def bench_env(env, steps: int, seed: int = 0) -> dict:
         "step_compile_s": t_compile,
         "step_s": elapsed / steps,
         "control_steps_per_s": env.num_envs * steps / elapsed,
-        "nan_resets": float(state.metrics["nan_reset"].sum()),
+        "nan_resets": float(nan_resets),  # env resets for NaN or exploding states, all timed steps
+        "contact_slots": int(state.data._impl.contact.dist.shape[-1]),
+        "constraint_rows": int(state.data._impl.efc_J.shape[-2]),
+        "peak_device_memory_gb": _peak_memory_gb(),
         "device": str(jax.devices()[0].device_kind),
         "jax": jax.__version__,
         "host": stdlib_platform.node(),
     }
+
+
+def _peak_memory_gb() -> float | None:
+    """Peak memory of the first device so far (None where the backend does not report it)."""
+    import jax
+
+    stats = jax.devices()[0].memory_stats() or {}
+    peak = stats.get("peak_bytes_in_use")
+    return None if peak is None else peak / 1e9
 
 
 def print_table(result: dict) -> None:
@@ -84,9 +98,11 @@ def env_command(
     """Control steps per second of the full step (physics, IK, obs, reward) and compile time."""
     from fcg.config import load_config
     from fcg.env.env import Env, load_split
+    from fcg.train.trainer import enable_compilation_cache
     from fcg.utils.atomic import write_json
 
     cfg = load_config(preset, overrides)
+    cache = enable_compilation_cache(cfg.logging.runs_root)  # a re-run loads the compiled step
     root = dataset or cfg.dataset.root
     if root is None:
         raise FcgError("no dataset: pass --dataset or set dataset.root")
@@ -96,6 +112,8 @@ def env_command(
     with console.status("compiling and timing (compiling the MJX step takes minutes on a CPU)"):
         result = bench_env(env, steps)
     result["dataset"] = str(root)
+    result["overrides"] = list(overrides)
+    result["compilation_cache"] = str(cache)
     print_table(result)
     path = Path(out or Path(cfg.logging.runs_root) / "bench" / f"env-{time.strftime('%Y%m%d-%H%M%S')}.json")
     path.parent.mkdir(parents=True, exist_ok=True)

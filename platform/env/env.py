@@ -25,6 +25,7 @@ from mujoco.mjx._src import support as mjx_support
 from fcg.config import CATEGORIES, Config
 from fcg.env import observations as O
 from fcg.env import rewards as R
+from fcg.env import starts as S
 from fcg.env.batching import instance_model, stack_models, with_object_mass
 from fcg.env.math import (
     axis_angle_to_quat,
@@ -47,7 +48,8 @@ PLACEMENTS = ("near", "far", "full")
 NEAR_OFFSET = 0.05  # m: stage "near", object this far beyond the target grasp (paper: 5 cm)
 FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform
 DROP_CLEARANCE = 0.002  # m: objects start this far above the table
-HAND_CANDIDATES = 6  # random arm configurations tried per reset for the "random 6D hand pose"
+ARM_BANK_SIZE = 4096  # random arm poses with the hand above the table, drawn by full-stage resets
+ARM_SPREAD = 0.15  # bank poses are uniform within neutral +- this fraction of each joint range
 PLACE_CANDIDATES = 12  # object positions tried per reset for the >= 75 % workspace rule
 MAX_QVEL = 1e3  # |qvel| beyond this is an exploding state (reset and counted as nan_reset)
 
@@ -186,6 +188,7 @@ class Env:
         self._index_model(self.mj_model)
         self._instance_arrays(instances)
         self._stage_arrays(config)
+        self._start_arrays(self.mj_model)
         self.j_max = 0.15 * self._max_jacobian_det(self.mj_model)
         self.hold_d_max = self._hold_d_max(self.mj_model)
         self.obs_size = O.obs_size(self.representation, len(CATEGORIES))
@@ -292,6 +295,35 @@ class Env:
         self.stage_lift = jnp.asarray([s.lift_required for s in stages])
         self.num_stages = len(stages)
         self.initial_stage = 0 if cfg.curriculum.enabled else self.num_stages - 1
+
+    def _start_arrays(self, m: mujoco.MjModel) -> None:
+        """Nominal starts per instance and the bank of random arm poses (``starts.py``)."""
+        chain = S.ArmChain(
+            hand_site=self.hand_site, hand_body=self.hand_body, arm_qpos=self.arm_qpos,
+            arm_dof=self.arm_dof, arm_range=self.arm_range, hand_qpos=self.hand_qpos,
+            open_fingers=self.hand_ctrl_range[:, 0], tip_sites=self.tip_sites,
+        )  # fmt: skip
+        targets = np.asarray(self.targets, np.float64)
+        if self.representation == "explicit":
+            hand_targets = [(t[:3], t[3:7]) for t in targets]
+        else:  # the hand position that puts the open hand's index tip on the target point
+            tip = S.index_tip_in_hand(m, chain, int(self.tip_sites[FINGERS.index("index")]))
+            hand_targets = [(t[:3] - np.asarray(quat_rotate(t[3:7], tip)), t[3:7]) for t in targets]
+        nominal = S.nominal_starts(
+            m, chain, self.neutral_arm, self.base_pos, self.table_height, DROP_CLEARANCE,
+            [np.asarray(v) for v in self.vertices], hand_targets, NEAR_OFFSET,
+        )  # fmt: skip
+        self.nominal = nominal
+        self.nominal_arm = jnp.asarray(nominal.arm_q)
+        self.nominal_obj_pos = jnp.asarray(nominal.obj_pos)
+        self.nominal_obj_quat = jnp.asarray(nominal.obj_quat)
+        self.nominal_approach = jnp.asarray(nominal.approach)
+        init = self.cfg.env.init
+        self.arm_bank = jnp.asarray(
+            S.arm_bank(
+                m, chain, self.neutral_arm, self.table_height, init.hand_height, ARM_SPREAD, ARM_BANK_SIZE
+            )
+        )
 
     def _max_jacobian_det(self, m: mujoco.MjModel, samples: int = 2000) -> float:
         """Largest |det J| (6x6 hand-site Jacobian over the arm dofs) seen over random arm poses."""
@@ -455,7 +487,7 @@ class Env:
 
     # ---------------------------------------------------------------- resets
 
-    def _sample_object_pose(self, rng, inst, placement, hand_pos):
+    def _sample_object_pose(self, rng, inst, placement):
         """Object pose for the stage's placement (see docs/env.md)."""
         init = self.cfg.env.init
         k_rot, k_yaw, k_xy, k_far = jax.random.split(rng, 4)
@@ -467,22 +499,19 @@ class Env:
         q_full = quat_mul(yaw_quat(yaw), base)
         verts = self.vertices[inst]
         xy_full = self._workspace_xy(k_xy, quat_rotate(q_full[None], verts), init)
-        # near / far: upright, x pointing away from the robot base, target grasp next to the hand
-        radial = hand_pos[:2] - self.base_pos[:2]
-        radial = radial / jnp.maximum(jnp.linalg.norm(radial), 1e-6)
-        q_nom = yaw_quat(jnp.arctan2(radial[1], radial[0]))
-        offset = jnp.where(
+        z_full = self.table_height - jnp.min(quat_rotate(q_full[None], verts)[:, 2]) + DROP_CLEARANCE
+        # near: the nominal start (target grasp NEAR_OFFSET before the hand); far: the object moved
+        # further along the hand's approach direction, FAR_OFFSET in all
+        extra = jnp.where(
             placement == 0,
-            NEAR_OFFSET,
-            jax.random.uniform(k_far, (), minval=FAR_OFFSET[0], maxval=FAR_OFFSET[1]),
+            0.0,
+            jax.random.uniform(k_far, (), minval=FAR_OFFSET[0], maxval=FAR_OFFSET[1]) - NEAR_OFFSET,
         )
-        grasp_world = quat_rotate(q_nom, self.targets[inst][:3])  # grasp point relative to the object
-        xy_nom = hand_pos[:2] - grasp_world[:2] + offset * radial
-        quat = jnp.where(placement == 2, q_full, q_nom)
-        xy = jnp.where(placement == 2, xy_full, xy_nom)
-        z = self.table_height - jnp.min(quat_rotate(quat[None], verts)[:, 2]) + DROP_CLEARANCE
-        side = jnp.where(placement == 2, side, 0)
-        return jnp.array([xy[0], xy[1], z]), quat, side
+        pos_nom = self.nominal_obj_pos[inst].at[:2].add(extra * self.nominal_approach[inst])
+        full = placement == 2
+        pos = jnp.where(full, jnp.array([xy_full[0], xy_full[1], z_full]), pos_nom)
+        quat = jnp.where(full, q_full, self.nominal_obj_quat[inst])
+        return pos, quat, jnp.where(full, side, 0)
 
     def _workspace_xy(self, rng, verts_rotated, init):
         """Uniform position with >= min_bbox_in_workspace of the footprint inside the workspace
@@ -498,26 +527,10 @@ class Env:
         centre = 0.5 * (lo_ws + hi_ws) - 0.5 * (lo_b + hi_b)
         return jnp.where(ok[first], cand[first], centre)
 
-    def _sample_arm(self, rng, model, d0, placement):
-        """Neutral arm for near/far; for full a random arm pose with the hand above the table."""
-        init = self.cfg.env.init
-        lo, hi = jnp.asarray(self.arm_range[:, 0]), jnp.asarray(self.arm_range[:, 1])
-        neutral = jnp.asarray(self.neutral_arm)
-        spread = 0.15 * (hi - lo)
-        cand = jnp.clip(
-            neutral + jax.random.uniform(rng, (HAND_CANDIDATES, 6), minval=-1.0, maxval=1.0) * spread, lo, hi
-        )
-
-        def hand_ok(q):
-            d = mjx.kinematics(model, d0.replace(qpos=d0.qpos.at[self.arm_qpos].set(q)))
-            z = d.site_xpos[self.hand_site, 2] - self.table_height
-            tips_z = d.site_xpos[self.tip_sites, 2] - self.table_height
-            return (z >= init.hand_height[0]) & (z <= init.hand_height[1]) & jnp.all(tips_z > 0.05)
-
-        ok = jax.vmap(hand_ok)(cand)
-        first = jnp.argmax(ok)
-        random_q = jnp.where(ok[first], cand[first], neutral)
-        return jnp.where(placement == 2, random_q, neutral)
+    def _sample_arm(self, rng, inst, placement):
+        """The nominal start's arm for near/far; for full a random pose of the arm bank."""
+        random_q = self.arm_bank[jax.random.randint(rng, (), 0, self.arm_bank.shape[0])]
+        return jnp.where(placement == 2, random_q, self.nominal_arm[inst])
 
     def _reset_one(self, rng, stage):
         k_inst, k_mass, k_arm, k_obj, k_obs, k_next = jax.random.split(rng, 6)
@@ -530,11 +543,9 @@ class Env:
         d0 = self._data0
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[self.hand_qpos].set(jnp.asarray(self.hand_ctrl_range[:, 0]))
-        arm_q = self._sample_arm(k_arm, model, d0.replace(qpos=qpos), placement)
+        arm_q = self._sample_arm(k_arm, inst, placement)
         qpos = qpos.at[self.arm_qpos].set(arm_q)
-        dk = mjx.kinematics(model, d0.replace(qpos=qpos))
-        hand_pos = dk.site_xpos[self.hand_site]
-        obj_pos, obj_quat, side = self._sample_object_pose(k_obj, inst, placement, hand_pos)
+        obj_pos, obj_quat, side = self._sample_object_pose(k_obj, inst, placement)
         qpos = qpos.at[self.object_qpos : self.object_qpos + 3].set(obj_pos)
         qpos = qpos.at[self.object_qpos + 3 : self.object_qpos + 7].set(obj_quat)
         ctrl = jnp.zeros(self.mj_model.nu).at[self.arm_act].set(arm_q)
@@ -577,19 +588,24 @@ class Env:
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
 
     def _ik(self, model, d, target_pos, target_quat):
-        """Damped least-squares IK of the hand site over the 6 arm joints, from the current pose."""
+        """Damped least-squares IK of the hand site over the 6 arm joints, from the current pose.
+
+        The first iteration uses ``d``'s kinematics; the rest run in a ``fori_loop`` so the
+        kinematics are traced (and compiled) once, whatever ``ik_iterations`` is."""
         damping = self.cfg.robot.ik_damping
-        q = d.qpos
-        dk = d
-        for it in range(self.cfg.robot.ik_iterations):
-            if it:
-                dk = mjx.com_pos(model, mjx.kinematics(model, d.replace(qpos=q)))
+
+        def update(dk, q):
             pos, quat = self._hand_pose(dk)
             err = jnp.concatenate([target_pos - pos, quat_to_rotvec(quat_mul(target_quat, quat_conj(quat)))])
             jacp, jacr = mjx_support.jac(model, dk, pos, self.hand_body)
             jac = jnp.concatenate([jacp[self.arm_dof].T, jacr[self.arm_dof].T])
             dq = jac.T @ jnp.linalg.solve(jac @ jac.T + damping**2 * jnp.eye(6), err)
-            q = q.at[self.arm_qpos].add(dq)
+            return q.at[self.arm_qpos].add(dq)
+
+        def iterate(_, q):
+            return update(mjx.com_pos(model, mjx.kinematics(model, d.replace(qpos=q))), q)
+
+        q = jax.lax.fori_loop(1, self.cfg.robot.ik_iterations, iterate, update(d, d.qpos))
         return jnp.clip(q[self.arm_qpos], self.arm_range[:, 0], self.arm_range[:, 1])
 
     def _off_table(self, obj_pos):

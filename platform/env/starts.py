@@ -1,0 +1,215 @@
+"""Start configurations computed once per env, on the host with CPU MuJoCo (docs/env.md, "Initial
+states").
+
+Two things a reset needs that are too costly to compute per env per step on the device, where
+the auto-reset draws a fresh start at every step:
+
+- :func:`nominal_starts`: for every instance, the curriculum's nominal start (SPEC.md: object
+  upright in its nominal pose, the hand a fixed distance before the target grasp). The object
+  stands in front of the robot, its x axis pointing away from the base, and the arm is solved by
+  IK from its neutral configuration so that the hand has the target grasp's orientation and sits
+  ``offset`` behind the target grasp along the palm normal: the episode starts with D_hr = 0 and
+  D_hp = ``offset``, whatever the instance's grasp height or approach direction.
+- :func:`arm_bank`: arm configurations for the "random 6D hand pose above the table" of the full
+  stage, sampled around the neutral arm and kept only where the hand and all fingertips are
+  above the table; a reset draws one of them uniformly (thousands of distinct poses; every
+  episode draws again, so this is not a cached first state).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from fcg.errors import FcgError
+
+IK_ITERATIONS = 200
+IK_STEP = 0.2  # rad: largest joint change per DLS iteration
+IK_DAMPING = 0.01
+IK_TOL_POS = 1e-3  # m: a nominal start whose IK misses by more is reported in ``residual_pos``
+IK_TOL_ROT = 0.02  # rad
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmChain:
+    """What the host-side IK needs to know about the scene (the env's own indices)."""
+
+    hand_site: int
+    hand_body: int
+    arm_qpos: np.ndarray  # [6] qpos addresses
+    arm_dof: np.ndarray  # [6] dof addresses
+    arm_range: np.ndarray  # [6, 2]
+    hand_qpos: np.ndarray  # [5] actuated finger qpos addresses
+    open_fingers: np.ndarray  # [5] finger joint values of the open hand
+    tip_sites: np.ndarray  # [5] fingertip sites
+
+
+def _hand_pose(m: mujoco.MjModel, d: mujoco.MjData, chain: ArmChain) -> tuple[np.ndarray, np.ndarray]:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, d.site_xmat[chain.hand_site])
+    return d.site_xpos[chain.hand_site].copy(), quat
+
+
+def solve_arm_ik(
+    m: mujoco.MjModel, chain: ArmChain, q0: np.ndarray, target_pos: np.ndarray, target_quat: np.ndarray
+) -> tuple[np.ndarray, float, float]:
+    """Arm joints putting the hand site at the target pose (damped least squares from ``q0``,
+    within the joint ranges). Returns ``(q, position error m, rotation error rad)``."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[chain.hand_qpos] = chain.open_fingers
+    q = np.array(q0, dtype=float)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    err = np.zeros(6)
+    for _ in range(IK_ITERATIONS):
+        d.qpos[chain.arm_qpos] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        pos, quat = _hand_pose(m, d, chain)
+        err[:3] = target_pos - pos
+        local = np.zeros(3)
+        mujoco.mju_subQuat(local, target_quat, quat)  # quat * exp(local) = target, hand frame
+        err[3:] = _rotate(quat, local)  # world frame, as the site Jacobian
+        if np.linalg.norm(err[:3]) < 1e-5 and np.linalg.norm(err[3:]) < 1e-4:
+            break
+        mujoco.mj_jacSite(m, d, jacp, jacr, chain.hand_site)
+        jac = np.vstack([jacp[:, chain.arm_dof], jacr[:, chain.arm_dof]])
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + IK_DAMPING**2 * np.eye(6), err)
+        dq *= min(1.0, IK_STEP / max(np.max(np.abs(dq)), 1e-12))
+        q = np.clip(q + dq, chain.arm_range[:, 0], chain.arm_range[:, 1])
+    d.qpos[chain.arm_qpos] = q
+    mujoco.mj_kinematics(m, d)
+    pos, quat = _hand_pose(m, d, chain)
+    rot_err = np.zeros(3)
+    mujoco.mju_subQuat(rot_err, target_quat, quat)
+    return q, float(np.linalg.norm(target_pos - pos)), float(np.linalg.norm(rot_err))
+
+
+def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(v, float), np.asarray(quat, float))
+    return out
+
+
+def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out
+
+
+def index_tip_in_hand(m: mujoco.MjModel, chain: ArmChain, index_tip_site: int) -> np.ndarray:
+    """The index fingertip in the hand frame at the open hand (a constraint grasp gives the tip,
+    the hand position follows from it)."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[chain.hand_qpos] = chain.open_fingers
+    mujoco.mj_kinematics(m, d)
+    pos, quat = _hand_pose(m, d, chain)
+    inv = np.zeros(4)
+    mujoco.mju_negQuat(inv, quat)
+    return _rotate(inv, d.site_xpos[index_tip_site] - pos)
+
+
+@dataclasses.dataclass(frozen=True)
+class NominalStarts:
+    """Per-instance nominal start: ``arm_q [I, 6]``, object ``obj_pos [I, 3]``, ``obj_quat [I, 4]``,
+    the horizontal unit ``approach [I, 2]`` along which stage "far" moves the object further
+    away, and the IK residuals (m, rad) of every instance."""
+
+    arm_q: np.ndarray
+    obj_pos: np.ndarray
+    obj_quat: np.ndarray
+    approach: np.ndarray
+    residual_pos: np.ndarray
+    residual_rot: np.ndarray
+
+
+def nominal_starts(
+    m: mujoco.MjModel,
+    chain: ArmChain,
+    neutral_arm: np.ndarray,
+    base_pos: np.ndarray,
+    table_height: float,
+    clearance: float,
+    vertices: list[np.ndarray],
+    hand_targets: list[tuple[np.ndarray, np.ndarray]],
+    offset: float,
+) -> NominalStarts:
+    """Nominal starts for every instance.
+
+    ``vertices[i]`` are instance i's collision vertices (object frame), ``hand_targets[i]`` its
+    target hand pose ``(pos, quat)`` in the object frame. The object stands upright on the table
+    (lowest vertex ``clearance`` above it), yawed so its x axis points away from the base through
+    the neutral hand, placed so that the target hand position lies horizontally under/over the
+    neutral hand; the arm then solves the hand to the target orientation, ``offset`` metres behind
+    the target along the target's palm normal (hand z).
+    """
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[chain.arm_qpos] = neutral_arm
+    mujoco.mj_kinematics(m, d)
+    neutral_pos, _ = _hand_pose(m, d, chain)
+    radial = neutral_pos[:2] - np.asarray(base_pos)[:2]
+    radial /= max(np.linalg.norm(radial), 1e-9)
+    yaw = np.arctan2(radial[1], radial[0])
+    obj_quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    out = {k: [] for k in ("arm_q", "obj_pos", "approach", "residual_pos", "residual_rot")}
+    for verts, (g_pos, g_quat) in zip(vertices, hand_targets, strict=True):
+        z = table_height - float(np.min(verts[:, 2])) + clearance
+        g_world = _rotate(obj_quat, g_pos)
+        obj_pos = np.array([neutral_pos[0] - g_world[0], neutral_pos[1] - g_world[1], z])
+        target_quat = _mul(obj_quat, g_quat)
+        palm_normal = _rotate(target_quat, [0.0, 0.0, 1.0])
+        target_pos = obj_pos + g_world - offset * palm_normal
+        q, e_pos, e_rot = solve_arm_ik(m, chain, neutral_arm, target_pos, target_quat)
+        horizontal = palm_normal[:2]
+        approach = horizontal / np.linalg.norm(horizontal) if np.linalg.norm(horizontal) > 0.3 else radial
+        for key, value in zip(out, (q, obj_pos, approach, e_pos, e_rot), strict=True):
+            out[key].append(value)
+    return NominalStarts(
+        arm_q=np.asarray(out["arm_q"], np.float32),
+        obj_pos=np.asarray(out["obj_pos"], np.float32),
+        obj_quat=np.tile(obj_quat.astype(np.float32), (len(vertices), 1)),
+        approach=np.asarray(out["approach"], np.float32),
+        residual_pos=np.asarray(out["residual_pos"]),
+        residual_rot=np.asarray(out["residual_rot"]),
+    )
+
+
+def arm_bank(
+    m: mujoco.MjModel,
+    chain: ArmChain,
+    neutral_arm: np.ndarray,
+    table_height: float,
+    hand_height: tuple[float, float],
+    spread: float,
+    size: int,
+    seed: int = 0,
+    min_tip_height: float = 0.05,
+) -> np.ndarray:
+    """``[size, 6]`` arm configurations, uniform within ``neutral +- spread * range`` (clipped to
+    the joint ranges), each with the hand site between ``hand_height`` above the table and every
+    fingertip at least ``min_tip_height`` above it (open hand)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = chain.arm_range[:, 0], chain.arm_range[:, 1]
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[chain.hand_qpos] = chain.open_fingers
+    kept: list[np.ndarray] = []
+    tries = 0
+    while len(kept) < size:
+        tries += 1
+        if tries > 50 * size:
+            raise FcgError(
+                f"scene: arm bank: only {len(kept)} of {size} random arm poses have the hand above the table"
+            )
+        q = np.clip(neutral_arm + rng.uniform(-1, 1, 6) * spread * (hi - lo), lo, hi)
+        d.qpos[chain.arm_qpos] = q
+        mujoco.mj_kinematics(m, d)
+        z = d.site_xpos[chain.hand_site, 2] - table_height
+        tips = d.site_xpos[chain.tip_sites, 2] - table_height
+        if hand_height[0] <= z <= hand_height[1] and np.all(tips > min_tip_height):
+            kept.append(q)
+    return np.asarray(kept, np.float32)
