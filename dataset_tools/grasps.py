@@ -15,7 +15,10 @@ chosen so that w >= 0).
 the hand orientation from the category's functional approach, the index fingertip target on the
 trigger (or in the mug's handle opening), and for the explicit grasp the hand position and joint
 targets from the hand's kinematics (``fcg.robot.hand``): the index fingertip on the target, the
-palm against the grip, the other digits closed until they touch the object.
+palm against the grip, the other digits closed until they touch the object. Both keep the hand
+``TABLE_MARGIN`` above the table with the object upright on it (:func:`hand_table_clearance`),
+the curriculum's nominal start; ``fcg dataset validate`` checks any grasps.json for the same
+(:func:`grasps_table_clearance`, ``TABLE_TOLERANCE``).
 """
 
 from __future__ import annotations
@@ -189,6 +192,67 @@ def save_grasps(path: str | Path, grasps: Grasps, bounds: tuple[Sequence, Sequen
     write_json(path, checked.to_dict())
 
 
+# --------------------------------------------------------------------------- the table
+
+# The palm box's 8 corners, hand frame: the lowest point of a box over a plane is a corner.
+_PALM_CORNERS = np.array(
+    [[sx * hx, sy * hy, cz + sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)
+     for hx, hy, hz, cz in [(*hand.PALM_HALF_SIZE, hand.PALM_CENTER[2])]]
+)  # fmt: skip
+TABLE_MARGIN = 0.005  # automatic grasps keep every hand point this far above the table
+TABLE_TOLERANCE = 0.002  # validate: a target hand deeper than this in the table is a problem
+
+
+def hand_table_clearance(
+    frames: np.ndarray, pos: np.ndarray, joints: np.ndarray, table_z: float
+) -> np.ndarray:
+    """Height of the hand's lowest point (palm box corners, phalanx capsules) above the plane
+    ``z = table_z`` of the object frame, for hand poses ``frames [..., 3, 3]``, ``pos [..., 3]``
+    (palm centre, object frame) and joints ``[..., 5]`` (broadcast); negative = in the table.
+
+    The table plane of an upright object is its lowest point's height (object frame z up): the
+    curriculum's nominal start stands the object there."""
+    start, end, radius = hand.phalanx_capsules(joints)  # [..., 10, 3]
+    points = np.concatenate([np.broadcast_to(_PALM_CORNERS, (*start.shape[:-2], 8, 3)), start, end], axis=-2)
+    inflate = np.concatenate([np.zeros(8), radius, radius])
+    z = np.einsum("...j,...kj->...k", np.asarray(frames)[..., 2, :], points) + np.asarray(pos)[..., None, 2]
+    return (z - inflate).min(axis=-1) - table_z
+
+
+def open_hand_joints() -> np.ndarray:
+    """The open hand (every actuated joint at its lower limit): the constraint grasp's hand."""
+    return hand.ACTUATED_RANGE[:, 0].copy()
+
+
+def hand_pose_of_constraint(
+    grasp: ConstraintGrasp, joints: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(hand_pos, hand_quat) of the hand whose index tip is on the constraint's point, with the
+    constraint's orientation and the given (default: open) joints: the hand pose a constraint
+    target implies (the env places its nominal start there)."""
+    joints = open_hand_joints() if joints is None else np.asarray(joints, dtype=np.float64)
+    frame = Rotation.from_quat(grasp.hand_quat, scalar_first=True).as_matrix()
+    tip = hand.finger_points(joints)["tip"][_INDEX]
+    return np.asarray(grasp.index_tip) - frame @ tip, np.asarray(grasp.hand_quat)
+
+
+def grasps_table_clearance(grasps: Grasps, table_z: float) -> dict[str, float]:
+    """{representation: the target hand's lowest point above the table plane ``table_z``}:
+    explicit at its target joints, constraint with the open hand."""
+    out = {}
+    if grasps.explicit is not None:
+        e = grasps.explicit
+        frame = Rotation.from_quat(e.hand_quat, scalar_first=True).as_matrix()
+        out["explicit"] = float(
+            hand_table_clearance(frame, np.asarray(e.hand_pos), np.asarray(e.joints), table_z)
+        )
+    if grasps.constraint is not None:
+        pos, quat = hand_pose_of_constraint(grasps.constraint)
+        frame = Rotation.from_quat(quat, scalar_first=True).as_matrix()
+        out["constraint"] = float(hand_table_clearance(frame, pos, open_hand_joints(), table_z))
+    return out
+
+
 # --------------------------------------------------------------------------- automatic annotation
 
 
@@ -263,6 +327,18 @@ PENETRATION_LIMIT = 0.003  # candidates with a digit deeper than this inside the
 # palm from the grip's back to its side; on a mug handle the palm stays on the outer bar.
 ROLL_LIMIT_DEG = {"drill": 90.0, "spray_bottle": 90.0, "mug": 45.0}
 ROLL_STEP_DEG = 10.0
+# Pitching the hand about its finger axis (hand x; negative: the palm faces down onto the handle,
+# the wrist higher) keeps the index through a mug's opening and the fingers round its bar, and
+# lifts the palm's little-finger edge off the table, as a human grasps a low handle; a pistol
+# grip keeps its palm flat on the grip (the tools' grips are far above the table).
+PITCH_LIMIT_DEG = {"drill": 0.0, "spray_bottle": 0.0, "mug": 30.0}
+PITCH_STEP_DEG = 5.0
+PITCH_PENALTY = 0.04  # metres of palm gap per radian of pitch (10 deg: 7 mm, more than the contact band)
+# A mug's index curls through the handle's opening (straight, it would only poke into the hole
+# from the side with the palm beside the mug).
+MIN_INDEX_FLEXION = {"mug": 1.2}
+SLIDE_STEP = 0.004  # index target positions along a mug handle's opening
+SLIDE_PENALTY = 0.2  # metres of palm gap per metre of slide (1 cm: 2 mm)
 ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
 PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
 MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
@@ -343,62 +419,143 @@ def _close_digits(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints
     return out, contacts
 
 
+def hand_mesh_clearance(mesh, frame: np.ndarray, pos: np.ndarray, joints: np.ndarray) -> dict[str, float]:
+    """How far one hand pose (object frame) stays out of a closed mesh (``vertices``, ``faces``):
+    ``palm`` the palm grid's smallest signed distance, ``digits`` the phalanx capsules' smallest
+    surface distance minus radius; negative = penetration. What the explicit grasp's limits
+    (palm >= 0, digits >= -``PENETRATION_LIMIT``) are judged on."""
+    surface = _Surface(mesh.vertices, mesh.faces)
+    frame, pos = np.asarray(frame, dtype=np.float64), np.asarray(pos, dtype=np.float64)
+    digits = _capsule_clearance(surface, frame, pos, np.asarray(joints, dtype=np.float64), range(5))
+    return {"palm": float(_palm_gap(surface, frame, pos)), "digits": float(digits.min())}
+
+
+def _slides(obj: GeneratedObject, surface: _Surface) -> np.ndarray:
+    """Offsets of the index target along :func:`functional_axis` that keep its function: a
+    trigger is one point (0 only); a mug's index may pass anywhere through the handle's opening,
+    i.e. up to one index radius (+ ``CONTACT_TOLERANCE``) short of where the line from the opening
+    centre along the handle bar leaves the hole (found on the mesh), in ``SLIDE_STEP`` steps."""
+    if obj.category != "mug":
+        return np.zeros(1)
+    axis, centre = functional_axis(obj), index_target(obj)
+    probe = np.arange(0.0, 0.1, 0.001)
+    reach = []
+    for sign in (1.0, -1.0):
+        inside = surface(centre + sign * probe[:, None] * axis) < 0.0
+        wall = probe[inside.argmax()] if inside.any() else 0.0  # open to that side: no slide there
+        reach.append(max(wall - hand.INDEX.radius - CONTACT_TOLERANCE, 0.0))
+    return np.arange(-np.floor(reach[1] / SLIDE_STEP), np.floor(reach[0] / SLIDE_STEP) + 1) * SLIDE_STEP
+
+
+def _pitched(frames: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """[R, T, 3, 3]: every frame turned by every angle about its own finger axis (hand x)."""
+    return frames[:, None] @ Rotation.from_rotvec(np.outer(angles, [1.0, 0.0, 0.0])).as_matrix()[None]
+
+
 def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]:
-    """Hand pose and joint targets with the index fingertip exactly on :func:`index_target`.
+    """Hand pose and joint targets with the index fingertip exactly on its target.
 
     1. Scan the hand's roll about :func:`functional_axis` (from the nominal
-       :func:`functional_frame`) and the index flexion; each pair fixes the hand position (index
-       tip on the target). Candidates: palm and index not penetrating, no open digit deeper than
-       ``PENETRATION_LIMIT``, palm within ``PALM_CONTACT_BAND`` of the object.
+       :func:`functional_frame`, within ``ROLL_LIMIT_DEG``), its pitch about the finger axis (within
+       ``PITCH_LIMIT_DEG``), the target's slide along the grip (:func:`_slides`) and the index
+       flexion; each combination fixes the hand position (index tip on the target). Candidates:
+       with the object upright on the table (plane at its lowest point), the open hand of both
+       this pose and the constraint grasp it implies at least ``TABLE_MARGIN`` above the table;
+       palm and index not penetrating, no open digit deeper than ``PENETRATION_LIMIT``, palm
+       within ``PALM_CONTACT_BAND`` of the object.
     2. For every candidate close the middle, ring+little and thumb until they touch
        (:func:`_close_digits`).
-    3. Keep the candidate without a digit deeper than ``PENETRATION_LIMIT`` in the object, with the
-       most digits in contact, then the palm closest to ``PALM_CLEARANCE`` (a small penalty
-       favours the nominal roll).
-    If no candidate has the palm near the object, the closest feasible palms are used. Returns
-    the grasp and a report: roll, palm gap, index tip error, contacts, worst digit clearance.
+    3. Keep the candidate whose closed hand stays ``TABLE_MARGIN`` above the table, then without a
+       digit deeper than ``PENETRATION_LIMIT`` in the object, with the most digits in contact,
+       then the palm closest to ``PALM_CLEARANCE`` (small penalties favour the nominal roll, no
+       pitch and no slide).
+    If no candidate has the palm near the object, the closest feasible palms are used; if none
+    clears the table, :class:`DatasetError` names the instance. Returns the grasp and a report:
+    roll, pitch, slide, palm gap, index tip error, contacts, worst digit clearance, table clearance
+    (explicit and constraint hand), and the index target.
     """
     surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
-    target = index_target(obj)
+    table_z = float(obj.mesh.bounds[0][2])
     lim = hand.ACTUATED_RANGE
     i_index = hand.ACTUATED.index("index")
     q_grid = np.linspace(lim[i_index, 0], lim[i_index, 1], 31)
-    limit = ROLL_LIMIT_DEG[obj.category]
-    rolls = np.radians(np.arange(-limit, limit + 1e-9, ROLL_STEP_DEG))
-    frames = _rotation_about(functional_axis(obj), rolls) @ functional_frame(obj)  # [R, 3, 3]
+    q_grid = q_grid[q_grid >= MIN_INDEX_FLEXION.get(obj.category, 0.0) - 1e-9]
+    roll_limit, pitch_limit = ROLL_LIMIT_DEG[obj.category], PITCH_LIMIT_DEG[obj.category]
+    rolls = np.radians(np.arange(-roll_limit, roll_limit + 1e-9, ROLL_STEP_DEG))
+    pitches = np.radians(np.arange(-pitch_limit, pitch_limit + 1e-9, PITCH_STEP_DEG))
+    slides = _slides(obj, surface)
+    axis = functional_axis(obj)
+    frames = _pitched(_rotation_about(axis, rolls) @ functional_frame(obj), pitches)  # [R, T, 3, 3]
+    targets = index_target(obj) + slides[:, None] * axis  # [S, 3]
 
     joints = np.zeros((len(q_grid), 5))
     joints[:, i_index] = q_grid
     tips = hand.finger_points(joints)["tip"][:, _INDEX]  # [Q, 3]
-    pos = target - np.einsum("rij,qj->rqi", frames, tips)  # [R, Q, 3]
-    gap = _palm_gap(surface, frames[:, None], pos)
-    open_clear = _capsule_clearance(surface, frames[:, None], pos, joints, range(5))  # others open
-    feasible = (gap >= 0.0) & (open_clear[..., _INDEX] >= -CONTACT_TOLERANCE)
+    # pos [R, T, S, Q, 3]; the constraint's open hand at [R, T, S, 3]
+    pos = targets[None, None, :, None] - np.einsum("rtij,qj->rtqi", frames, tips)[:, :, None]
+    open_tip = hand.finger_points(open_hand_joints())["tip"][_INDEX]
+    open_pos = targets[None, None] - (frames @ open_tip)[:, :, None]
+    f5 = frames[:, :, None, None]
+    table_ok = hand_table_clearance(f5, pos, joints, table_z) >= TABLE_MARGIN
+    table_ok &= (
+        hand_table_clearance(frames[:, :, None], open_pos, open_hand_joints(), table_z) >= TABLE_MARGIN
+    )[..., None]
+    cost = (
+        ROLL_PENALTY * np.abs(rolls)[:, None, None, None]
+        + PITCH_PENALTY * np.abs(pitches)[None, :, None, None]
+        + SLIDE_PENALTY * np.abs(slides)[None, None, :, None]
+    ) + np.zeros(pos.shape[:-1])
+    cand = np.argwhere(table_ok)  # [N, 4] (r, t, s, q): only these meet the object test
+    if len(cand) == 0:
+        raise DatasetError(
+            f"{obj.instance_id}: no functional hand pose (roll within {roll_limit:.0f} deg, pitch within "
+            f"{pitch_limit:.0f} deg, slide {slides.min() * 1000:.0f}..{slides.max() * 1000:.0f} mm) keeps the hand "
+            f"{TABLE_MARGIN * 1000:.0f} mm above the table with the object upright"
+        )
+    r, t, s_, q = cand.T
+    c_frames, c_pos, c_joints = frames[r, t], pos[r, t, s_, q], joints[q]
+    gap = _palm_gap(surface, c_frames, c_pos)
+    open_clear = _capsule_clearance(surface, c_frames, c_pos, c_joints, range(5))  # others open
+    feasible = (gap >= 0.0) & (open_clear[:, _INDEX] >= -CONTACT_TOLERANCE)
     feasible &= open_clear.min(axis=-1) >= -PENETRATION_LIMIT  # the hand can open there
-    cost = np.abs(gap - PALM_CLEARANCE) + ROLL_PENALTY * np.abs(rolls)[:, None]
-    cost = np.where(feasible, cost, np.inf)
-    near = np.argwhere(feasible & (gap <= PALM_CONTACT_BAND))
+    c_cost = np.where(feasible, np.abs(gap - PALM_CLEARANCE) + cost[r, t, s_, q], np.inf)
+    near = np.flatnonzero(feasible & (gap <= PALM_CONTACT_BAND))
     if len(near) == 0:  # the palm cannot reach the object: take the closest feasible palms
-        near = np.argwhere(feasible)
+        near = np.flatnonzero(feasible)
     if len(near) == 0:
         raise DatasetError(
-            f"{obj.instance_id}: no hand pose puts the index fingertip on its target without penetrating"
+            f"{obj.instance_id}: no hand pose above the table puts the index fingertip on its target "
+            "without penetrating"
         )
-    near = near[np.argsort(cost[near[:, 0], near[:, 1]])[:MAX_CANDIDATES]]
-    r, q = near[:, 0], near[:, 1]
-    closed, contacts = _close_digits(surface, frames[r], pos[r, q], joints[q])
-    worst = _capsule_clearance(surface, frames[r], pos[r, q], closed, range(5)).min(axis=1)
+    near = near[np.argsort(c_cost[near])[:MAX_CANDIDATES]]
+    closed, contacts = _close_digits(surface, c_frames[near], c_pos[near], c_joints[near])
+    worst = _capsule_clearance(surface, c_frames[near], c_pos[near], closed, range(5)).min(axis=1)
     penetrating = worst < -PENETRATION_LIMIT  # e.g. a digit already inside the object when open
-    k = int(np.lexsort((cost[r, q], -contacts.sum(axis=1), penetrating))[0])
-    frame, hand_pos, best = frames[r[k]], pos[r[k], q[k]], closed[k]
+    in_table = hand_table_clearance(c_frames[near], c_pos[near], closed, table_z) < TABLE_MARGIN
+    k = int(np.lexsort((c_cost[near], -contacts.sum(axis=1), penetrating, in_table))[0])
+    if in_table[k]:
+        raise DatasetError(
+            f"{obj.instance_id}: every closed functional grasp puts the hand less than "
+            f"{TABLE_MARGIN * 1000:.0f} mm above the table with the object upright"
+        )
+    n = near[k]
+    frame, hand_pos, best = c_frames[n], c_pos[n], closed[k]
+    target = targets[s_[n]]
 
     tip = frame @ hand.finger_points(best)["tip"][_INDEX] + hand_pos
     report = {
-        "roll_deg": float(np.degrees(rolls[r[k]])),
-        "palm_gap": float(gap[r[k], q[k]]),
+        "roll_deg": float(np.degrees(rolls[r[n]])),
+        "pitch_deg": float(np.degrees(pitches[t[n]])),
+        "slide": float(slides[s_[n]]),
+        "palm_gap": float(gap[n]),
         "index_tip_error": float(np.linalg.norm(tip - target)),
         "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
         "min_clearance": float(_capsule_clearance(surface, frame, hand_pos, best, range(5)).min()),
+        "table_clearance": float(hand_table_clearance(frame, hand_pos, best, table_z)),
+        "constraint_table_clearance": float(
+            hand_table_clearance(frame, open_pos[r[n], t[n], s_[n]], open_hand_joints(), table_z)
+        ),
+        "index_target": [float(v) for v in target],
     }
     grasp = ExplicitGrasp(
         hand_pos=tuple(float(v) for v in hand_pos),
@@ -411,15 +568,15 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
 def auto_grasps(obj: GeneratedObject) -> Grasps:
     """Both annotations of a generated instance, validated against its bounding box. The
     constraint's orientation is the explicit grasp's, so a hand configuration meeting it exists."""
-    explicit, _ = explicit_grasp(obj)
-    constraint = ConstraintGrasp(
-        index_tip=tuple(float(v) for v in index_target(obj)), hand_quat=explicit.hand_quat
-    )
+    explicit, report = explicit_grasp(obj)
+    constraint = ConstraintGrasp(index_tip=tuple(report["index_target"]), hand_quat=explicit.hand_quat)
     grasps = Grasps(explicit=explicit, constraint=constraint)
     return parse_grasps(grasps.to_dict(), obj.instance_id, (obj.mesh.bounds[0], obj.mesh.bounds[1]))
 
 
 __all__ = [
+    "TABLE_MARGIN",
+    "TABLE_TOLERANCE",
     "ConstraintGrasp",
     "ExplicitGrasp",
     "Grasps",
@@ -428,7 +585,12 @@ __all__ = [
     "index_target",
     "explicit_grasp",
     "functional_frame",
+    "grasps_table_clearance",
+    "hand_mesh_clearance",
+    "hand_pose_of_constraint",
+    "hand_table_clearance",
     "load_grasps",
+    "open_hand_joints",
     "parse_grasps",
     "quat_from_frame",
     "save_grasps",
@@ -461,9 +623,14 @@ def _main(argv: Sequence[str] | None = None) -> None:
         worst = -min(r["min_clearance"] for r in reports) * 1000
         touching = {d: sum(r["contacts"][d] for r in reports) for d in reports[0]["contacts"]}
         rolls = [r["roll_deg"] for r in reports]
+        pitches = [r["pitch_deg"] for r in reports]
+        slides = np.array([r["slide"] for r in reports]) * 1000
+        table = min(min(r["table_clearance"], r["constraint_table_clearance"]) for r in reports) * 1000
         print(
             f"== {category}: palm gap {gaps.min():.1f}-{gaps.max():.1f} mm, worst penetration {worst:.1f} mm, "
             f"in contact {touching} of {len(reports)}, roll {min(rolls):.0f}..{max(rolls):.0f} deg, "
+            f"pitch {min(pitches):.0f}..{max(pitches):.0f} deg, slide {slides.min():.0f}..{slides.max():.0f} mm, "
+            f"lowest hand point {table:.1f} mm above the table, "
             f"{np.mean(seconds):.2f} s/instance (max {np.max(seconds):.2f})"
         )
 

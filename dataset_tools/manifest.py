@@ -103,9 +103,30 @@ class Problem:
     reason: str
 
 
+def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
+    """Target hands below the table with the object upright (object frame z up, its lowest point
+    on the table: the lowest collision vertex, as the env stands it, else the mesh's): such a
+    target is unreachable from the curriculum's nominal start, so it is a problem, not a warning."""
+    from fcg.dataset_tools.collision import load_collision
+    from fcg.dataset_tools.grasps import TABLE_TOLERANCE, grasps_table_clearance
+
+    table_z = float(meta["bbox_min"][2])
+    try:
+        table_z = float(load_collision(folder / "collision.npz")[..., 2].min())
+    except NPZ_ERRORS:
+        pass  # reported by the collision check; the mesh's lowest point stands in
+    return [
+        f"{GRASPS}: the {kind} target hand reaches {-clear * 1000:.1f} mm into the table with the object "
+        f"upright (more than {TABLE_TOLERANCE * 1000:.0f} mm allowed): unreachable, re-annotate it"
+        for kind, clear in grasps_table_clearance(grasps, table_z).items()
+        if clear < -TABLE_TOLERANCE
+    ]
+
+
 def validate(root: Path) -> tuple[dict, list[Problem]]:
     """(manifest, problems). Problems: missing or tampered artifacts, wrong collision shape, bad
-    SDF, incomplete meta, no grasp annotation, folders the manifest does not know."""
+    SDF, incomplete meta, no grasp annotation, a target hand in the table with the object upright
+    (:func:`_grasps_in_table`), folders the manifest does not know."""
     from fcg.dataset_tools.collision import check_batchable, load_collision
     from fcg.dataset_tools.grasps import load_grasps
     from fcg.dataset_tools.sdf import load_sdf
@@ -141,7 +162,9 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                 if missing:
                     bad(f"meta.json lacks {', '.join(missing)}")
                 elif (folder / GRASPS).exists():
-                    load_grasps(folder / GRASPS, bounds=(meta["bbox_min"], meta["bbox_max"]))
+                    grasps = load_grasps(folder / GRASPS, bounds=(meta["bbox_min"], meta["bbox_max"]))
+                    for reason in _grasps_in_table(folder, meta, grasps):
+                        bad(reason)
             except DatasetError as exc:
                 bad(str(exc))
         if (folder / "collision.npz").exists():

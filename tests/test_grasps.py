@@ -11,12 +11,16 @@ from scipy.spatial.transform import Rotation
 
 from fcg.dataset_tools.generators import CATEGORIES, generate
 from fcg.dataset_tools.grasps import (
+    TABLE_MARGIN,
     ConstraintGrasp,
     ExplicitGrasp,
     Grasps,
     auto_grasps,
     explicit_grasp,
+    functional_axis,
     functional_frame,
+    grasps_table_clearance,
+    hand_table_clearance,
     index_target,
     load_grasps,
     parse_grasps,
@@ -175,9 +179,12 @@ def test_auto_grasps_are_valid_and_consistent(auto):
         for q in (c.hand_quat, e.hand_quat):
             assert np.all(np.isfinite(q)) and np.linalg.norm(q) == pytest.approx(1.0)
         assert c.hand_quat == e.hand_quat
-        # Constraint target: one finger radius off the trigger face, or the opening centre.
+        # Constraint target: one finger radius off the trigger face, or in the handle's opening on
+        # the bar's axis through its centre (slid along it to lift the hand off the table).
         if obj.category == "mug":
-            np.testing.assert_allclose(c.index_tip, obj.parts["handle_opening_center"])
+            slide = np.subtract(c.index_tip, obj.parts["handle_opening_center"])
+            np.testing.assert_allclose(slide, report["slide"] * functional_axis(obj), atol=1e-12)
+            assert abs(report["slide"]) < 0.03, (iid, report)
         else:
             dist = np.linalg.norm(np.subtract(c.index_tip, obj.parts["trigger_point"]))
             assert dist == pytest.approx(hand.INDEX.radius, abs=1e-9), iid
@@ -186,7 +193,9 @@ def test_auto_grasps_are_valid_and_consistent(auto):
         tip = rot @ hand.finger_points(np.array(e.joints))["tip"][1] + np.array(e.hand_pos)
         np.testing.assert_allclose(tip, c.index_tip, atol=1e-6)
         assert report["index_tip_error"] < 1e-6
-        np.testing.assert_allclose(c.index_tip, index_target(obj))
+        np.testing.assert_allclose(c.index_tip, report["index_target"])
+        if obj.category != "mug":
+            np.testing.assert_allclose(c.index_tip, index_target(obj))
 
 
 def test_auto_explicit_grasps_hold_the_object(auto):
@@ -200,7 +209,8 @@ def test_auto_explicit_grasps_hold_the_object(auto):
         assert np.all(np.array(explicit.joints) >= lo) and np.all(np.array(explicit.joints) <= hi)
         rot = Rotation.from_quat(explicit.hand_quat, scalar_first=True).as_matrix()
         assert min(explicit.joints[2:]) > 0.6, (iid, explicit.joints)  # fingers wrap the grip
-        assert rot[:, 1] @ obj.parts["grip_axis"] < -0.9  # thumb side stays up the grip (roll only)
+        # thumb side stays up the grip: roll about it, a mug's pitch of at most 30 deg
+        assert rot[:, 1] @ obj.parts["grip_axis"] < -math.cos(math.radians(30.0)) + 1e-9
         if obj.category == "mug":
             assert explicit.joints[2] > 1.2, (iid, explicit.joints)  # index curled through the opening
 
@@ -222,6 +232,7 @@ def test_auto_grasps_for_the_whole_default_dataset():
             )
             assert report["min_clearance"] > -0.003, (obj.instance_id, report)
             assert sum(report["contacts"].values()) >= 2, (obj.instance_id, report)
+            assert min(report["table_clearance"], report["constraint_table_clearance"]) >= TABLE_MARGIN
 
 
 def test_first_contact_picks_the_first_touching_value():
@@ -266,3 +277,63 @@ def test_palm_gap_and_digit_clearance_against_an_analytic_sphere():
     expected = (np.linalg.norm(pts - centre, axis=-1) - radius - caps_r[:, None]).reshape(5, -1).min(axis=1)
     got = _capsule_clearance(surface, frame, pos, joints, range(5))
     np.testing.assert_allclose(got, expected, atol=2e-4)
+
+
+# --------------------------------------------------------------------------- the table
+
+
+def test_hand_table_clearance_against_hand_computed_points():
+    open_hand = hand.ACTUATED_RANGE[:, 0]
+    # Hand frame = object frame: palm normal up, the palm box's back face (3 cm) is lowest.
+    assert hand_table_clearance(np.eye(3), np.array([0.0, 0.0, 0.05]), open_hand, 0.01) == pytest.approx(0.01)
+    # Hand y up (90 deg about x): the open thumb, in the palm plane 70 deg from x towards -y, is
+    # lowest: base y -3 cm, straight links 5.0 + 5.2 cm to the tip surface.
+    frame = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+    thumb_low = -0.030 - math.sin(math.radians(70.0)) * (0.050 + 0.052 - 0.0105) - 0.0105
+    assert hand_table_clearance(frame, np.zeros(3), open_hand, -0.2) == pytest.approx(0.2 + thumb_low)
+    # Batched: one pose per row.
+    frames = np.stack([np.eye(3), frame])
+    np.testing.assert_allclose(
+        hand_table_clearance(frames, np.zeros((2, 3)), open_hand, 0.0), [-0.03, thumb_low], atol=1e-12
+    )
+
+
+def test_grasps_table_clearance_places_the_constraint_hand_by_its_open_index_tip():
+    tip = hand.finger_points(hand.ACTUATED_RANGE[:, 0])["tip"][1]
+    # Identity orientation, index tip 5 cm up: the hand origin is tip_z below it, its back face 3 cm lower.
+    grasps = parse_grasps({"constraint": {"index_tip": [0.0, 0.0, 0.05], "hand_quat": [1, 0, 0, 0]}})
+    clear = grasps_table_clearance(grasps, 0.0)
+    assert clear == {"constraint": pytest.approx(0.05 - tip[2] - 0.03)}
+
+
+def test_auto_grasps_clear_the_table_with_the_object_upright(auto):
+    """Mugs' handles are low: the hand must slide/pitch so that palm and digits stay above the table."""
+    for iid, (obj, grasps, _, report) in auto.items():
+        table_z = obj.mesh.bounds[0][2]
+        clear = grasps_table_clearance(grasps, table_z)
+        assert min(clear.values()) >= TABLE_MARGIN - 1e-9, (iid, clear)
+        assert clear["explicit"] == pytest.approx(report["table_clearance"])
+        assert clear["constraint"] == pytest.approx(report["constraint_table_clearance"])
+
+
+def test_mug_without_pitch_fails_its_bake_naming_the_instance(monkeypatch):
+    """mug_002's opening is too low for a flat palm: without the pitch no pose clears the table."""
+    import fcg.dataset_tools.grasps as G
+
+    obj = generate("mug", 2)
+    monkeypatch.setitem(G.PITCH_LIMIT_DEG, "mug", 0.0)
+    with pytest.raises(DatasetError, match=r"mug_002: no functional hand pose .* above the table"):
+        explicit_grasp(obj)
+
+
+def test_validate_reports_a_target_hand_in_the_table(tmp_path):
+    from fcg.dataset_tools.manifest import _grasps_in_table
+
+    meta = {"bbox_min": [-0.05, -0.05, 0.0], "bbox_max": [0.05, 0.05, 0.1]}  # no collision.npz: the mesh's
+    low = parse_grasps({"explicit": {"hand_pos": [0, 0, 0.02], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}})
+    (reason,) = _grasps_in_table(tmp_path, meta, low)
+    assert "explicit target hand reaches 10.0 mm into the table" in reason
+    high = parse_grasps(
+        {"explicit": {"hand_pos": [0, 0, 0.04], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}}
+    )
+    assert _grasps_in_table(tmp_path, meta, high) == []
