@@ -337,3 +337,26 @@ def test_validate_reports_a_target_hand_in_the_table(tmp_path):
         {"explicit": {"hand_pos": [0, 0, 0.04], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}}
     )
     assert _grasps_in_table(tmp_path, meta, high) == []
+
+
+def test_mug_target_hands_clear_the_table_with_the_real_robot(auto, tmp_path):
+    """The env's IK to the target hand pose with the object upright, then MuJoCo's contacts: the
+    hand geoms stay off the table (one convex hull of the whole mug stands in for its hulls)."""
+    from fcg.config import load_config
+    from fcg.dataset_tools.bake import export_obj
+    from fcg.dataset_tools.collision import save_collision
+    from fcg.dataset_tools.grasp_reach import check_instance
+    from fcg.utils.atomic import write_bytes
+
+    obj, grasps, _, _ = auto["mug_011"]
+    write_bytes(tmp_path / "visual.obj", export_obj(obj.mesh))
+    save_collision(tmp_path / "collision.npz", np.asarray(obj.mesh.convex_hull.vertices)[None])
+    save_grasps(tmp_path / "grasps.json", grasps)
+    result = check_instance(tmp_path, load_config().robot)
+    for kind in ("explicit", "constraint"):
+        r = result[kind]
+        assert r["hand_table"] == 0.0 and r["arm_table"] == 0.0, (kind, r)  # no contact with the table
+        assert r["hand_low"] >= TABLE_MARGIN - 1e-4, (kind, r)
+        assert r["hand_low"] == pytest.approx(r["hand_low_analytic"], abs=1e-4), (kind, r)
+        assert r["ik_pos"] < 1e-3, (kind, r)
+    assert result["explicit"]["mesh_palm"] >= 0.0 and result["explicit"]["mesh_digits"] > -0.003
