@@ -1,20 +1,20 @@
 """Reachability check of a baked dataset's target grasps with the real robot scene (MuJoCo).
 
-For every instance and target representation: the object stands upright on the table (its
-lowest collision vertex on the table plane, object frame z up, yawed as the env's nominal start),
-the arm is solved by the env's IK (``fcg.env.starts.nominal_starts`` with offset 0) to the target
-hand pose, the fingers are set (explicit: the target joints; constraint: the open hand, whose
-index tip the constraint places), and ``mj_forward`` lists the contacts. Reported per instance:
-the deepest hand-table, hand-object and arm-table penetration (mm; positive = gap to the nearest
-contact found, 0 when none), the hand's lowest point above the table and the IK residual.
-
-Also the target hand against the visual mesh (:func:`~fcg.dataset_tools.grasps.hand_mesh_clearance`),
-the measure the automatic grasps' limits use (the MuJoCo contacts are against the convex hulls,
-which fill a mug's cavity and may close its handle).
+For every instance and target: the object stands upright on the table (its lowest collision
+vertex on the table plane, object frame z up, yawed as the env's nominal start), the arm is
+solved by the env's IK (``fcg.env.starts.nominal_starts``) to the target hand pose (offset 0;
+explicit: target joints; constraint: the open hand, whose index tip the constraint places) and
+to the curriculum's first-stage start (the open hand ``APPROACH_DISTANCE`` before it along the
+palm normal), and ``mj_forward`` lists the contacts. Reported per case: the deepest hand-table,
+hand-hulls and arm-table contact (mm, 0 when none), the hand against the visual mesh
+(:func:`~fcg.dataset_tools.grasps.hand_mesh_clearance`: the measure the automatic grasps' limits
+use; the hulls fill a mug's cavity and may close its handle), the hand's lowest point above the
+table (MuJoCo geoms, and ``fcg.robot.hand`` as ``fcg dataset validate`` computes it) and the IK
+residual.
 
 ``python -m fcg.dataset_tools.grasp_reach <dataset folder> [--table-limit 0.002]`` prints the
-table and a per-category summary, and exits 1 if any target hand is deeper than the limit in the
-table, or an explicit target's palm is inside the mesh or a digit more than ``PENETRATION_LIMIT``.
+cases and a per-category summary, and exits 1 if any hand is deeper than the limit in the table,
+or an explicit target's palm is inside the mesh or a digit more than ``PENETRATION_LIMIT``.
 """
 
 from __future__ import annotations
@@ -24,20 +24,22 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from fcg.dataset_tools.bake import read_visual
 from fcg.dataset_tools.collision import load_collision
 from fcg.dataset_tools.grasps import (
+    APPROACH_DISTANCE,
     PENETRATION_LIMIT,
-    grasps_table_clearance,
     hand_mesh_clearance,
     hand_pose_of_constraint,
+    hand_table_clearance,
     load_grasps,
 )
 from fcg.dataset_tools.manifest import instance_dirs, read_meta
 from fcg.robot import hand
 
-_REPRESENTATIONS = ("explicit", "constraint")
+_CASES = ("explicit", "explicit_approach", "constraint", "constraint_approach")
 
 
 def _chain(m: mujoco.MjModel):
@@ -71,8 +73,12 @@ def _subtree_geoms(m: mujoco.MjModel, root_body: int) -> set[int]:
 
 
 def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
-    """{representation: {hand_table, hand_object, arm_table (min contact dist, m), hand_low (lowest
-    hand geom point above the table, m), ik_pos (m)}} for one baked instance folder."""
+    """{case: {hand_table, hand_object, arm_table (deepest contact, m; 0 when none), mesh_palm,
+    mesh_digits (against the visual mesh, m), hand_low (lowest hand geom point above the table, m),
+    hand_low_analytic (the same from ``fcg.robot.hand``), ik_pos (m)}} for one baked instance.
+    Cases: ``explicit`` (target joints), ``constraint`` (open hand, index tip on the target) and
+    ``<kind>_approach``: the open hand ``APPROACH_DISTANCE`` before that target along its palm
+    normal (the curriculum's first-stage start)."""
     from fcg.env.starts import nominal_starts
     from fcg.robot.model import NEUTRAL_ARM_Q
     from fcg.robot.scene import build_scene
@@ -90,53 +96,55 @@ def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
     arm_geoms = robot_geoms - hand_geoms - table_geoms
     free = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
     verts = hulls.reshape(-1, 3)
+    table_z = float(verts[:, 2].min())
     hand_joint_qpos = [
         m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)] for name in hand.JOINT_NAMES
     ]
-    analytic = grasps_table_clearance(grasps, float(verts[:, 2].min()))  # what `fcg dataset validate` checks
+    open_joints = np.asarray(chain.open_fingers, float)
+    targets = {}
+    if grasps.explicit is not None:
+        e = grasps.explicit
+        targets["explicit"] = (np.array(e.hand_pos), np.array(e.hand_quat), np.array(e.joints))
+    if grasps.constraint is not None:
+        targets["constraint"] = (*hand_pose_of_constraint(grasps.constraint, open_joints), open_joints)
     out = {}
-    for kind in _REPRESENTATIONS:
-        grasp = getattr(grasps, kind)
-        if grasp is None:
-            continue
-        if kind == "explicit":
-            pos, quat, joints = np.array(grasp.hand_pos), np.array(grasp.hand_quat), np.array(grasp.joints)
-        else:
-            joints = np.asarray(chain.open_fingers, float)
-            pos, quat = hand_pose_of_constraint(grasp, joints)
-        start = nominal_starts(
-            m, chain, np.asarray(NEUTRAL_ARM_Q), np.asarray(robot_cfg.base_pos), robot_cfg.table_height,
-            0.0, [verts], [(pos, quat)], 0.0,
-        )  # fmt: skip
-        d = mujoco.MjData(m)
-        d.qpos[:] = m.qpos0
-        d.qpos[chain.arm_qpos] = start.arm_q[0]
-        d.qpos[hand_joint_qpos] = hand.expand_joints(joints)
-        adr = m.jnt_qposadr[free]
-        d.qpos[adr : adr + 3] = start.obj_pos[0]
-        d.qpos[adr + 3 : adr + 7] = start.obj_quat[0]
-        mujoco.mj_forward(m, d)
-        worst = {"hand_table": 0.0, "hand_object": 0.0, "arm_table": 0.0}
-        for c in d.contact[: d.ncon]:
-            pair = {int(c.geom1), int(c.geom2)}
-            for name, a, b in (
-                ("hand_table", hand_geoms, table_geoms),
-                ("hand_object", hand_geoms, obj_geoms),
-                ("arm_table", arm_geoms, table_geoms),
-            ):
-                if pair & a and pair & b:
-                    worst[name] = min(worst[name], float(c.dist))
-        frame = np.zeros(9)
-        mujoco.mju_quat2Mat(frame, quat)
-        out[kind] = {
-            **worst,
-            **{
-                f"mesh_{k}": v for k, v in hand_mesh_clearance(mesh, frame.reshape(3, 3), pos, joints).items()
-            },
-            "hand_low": _lowest_hand_point(m, d, hand_geoms) - robot_cfg.table_height,
-            "hand_low_analytic": analytic[kind],
-            "ik_pos": float(start.residual_pos[0]),
-        }
+    for kind, (pos, quat, target_joints) in targets.items():
+        frame = Rotation.from_quat(quat, scalar_first=True).as_matrix()
+        for case, offset, joints in (
+            (kind, 0.0, target_joints),
+            (f"{kind}_approach", APPROACH_DISTANCE, open_joints),
+        ):
+            start = nominal_starts(
+                m, chain, np.asarray(NEUTRAL_ARM_Q), np.asarray(robot_cfg.base_pos), robot_cfg.table_height,
+                0.0, [verts], [(pos, quat)], offset,
+            )  # fmt: skip
+            d = mujoco.MjData(m)
+            d.qpos[:] = m.qpos0
+            d.qpos[chain.arm_qpos] = start.arm_q[0]
+            d.qpos[hand_joint_qpos] = hand.expand_joints(joints)
+            adr = m.jnt_qposadr[free]
+            d.qpos[adr : adr + 3] = start.obj_pos[0]
+            d.qpos[adr + 3 : adr + 7] = start.obj_quat[0]
+            mujoco.mj_forward(m, d)
+            worst = {"hand_table": 0.0, "hand_object": 0.0, "arm_table": 0.0}
+            for c in d.contact[: d.ncon]:
+                pair = {int(c.geom1), int(c.geom2)}
+                for name, a, b in (
+                    ("hand_table", hand_geoms, table_geoms),
+                    ("hand_object", hand_geoms, obj_geoms),
+                    ("arm_table", arm_geoms, table_geoms),
+                ):
+                    if pair & a and pair & b:
+                        worst[name] = min(worst[name], float(c.dist))
+            hand_pos = pos - offset * frame[:, 2]
+            mesh_clear = hand_mesh_clearance(mesh, frame, hand_pos, joints)
+            out[case] = {
+                **worst,
+                **{f"mesh_{k}": v for k, v in mesh_clear.items()},
+                "hand_low": _lowest_hand_point(m, d, hand_geoms) - robot_cfg.table_height,
+                "hand_low_analytic": float(hand_table_clearance(frame, hand_pos, joints, table_z)),
+                "ik_pos": float(start.residual_pos[0]),
+            }
     return out
 
 
@@ -170,14 +178,14 @@ def _main(argv: Sequence[str] | None = None) -> int:
         for kind, r in check_instance(folder, robot_cfg).items():
             rows.append((category, folder.name, kind, r))
             print(
-                f"{folder.name:22s} {kind:10s} hand-table {r['hand_table'] * 1000:6.1f} mm  "
-                f"hand-object {r['hand_object'] * 1000:6.1f} mm  arm-table {r['arm_table'] * 1000:6.1f} mm  "
+                f"{folder.name:22s} {kind:19s} hand-table {r['hand_table'] * 1000:6.1f} mm  "
+                f"hand-hulls {r['hand_object'] * 1000:6.1f} mm  arm-table {r['arm_table'] * 1000:6.1f} mm  "
                 f"lowest hand point {r['hand_low'] * 1000:6.1f} mm (validate: {r['hand_low_analytic'] * 1000:6.1f})  "
                 f"mesh: palm {r['mesh_palm'] * 1000:6.1f} digits {r['mesh_digits'] * 1000:6.1f} mm  IK {r['ik_pos'] * 1000:.2f} mm"
             )
     failed = 0
     for category in sorted({r[0] for r in rows}):
-        for kind in _REPRESENTATIONS:
+        for kind in _CASES:
             sel = [r[3] for r in rows if r[0] == category and r[2] == kind]
             if not sel:
                 continue

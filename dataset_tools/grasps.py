@@ -201,6 +201,9 @@ _PALM_CORNERS = np.array(
 )  # fmt: skip
 TABLE_MARGIN = 0.005  # automatic grasps keep every hand point this far above the table
 TABLE_TOLERANCE = 0.002  # validate: a target hand deeper than this in the table is a problem
+# The curriculum's first stage starts the open hand this far before the target along its palm
+# normal and moves it in (fcg.env.env.NEAR_OFFSET; paper: 5 cm): that path must clear the table too.
+APPROACH_DISTANCE = 0.05
 
 
 def hand_table_clearance(
@@ -236,20 +239,35 @@ def hand_pose_of_constraint(
     return np.asarray(grasp.index_tip) - frame @ tip, np.asarray(grasp.hand_quat)
 
 
+def approach_table_clearance(frames: np.ndarray, pos: np.ndarray, table_z: float) -> np.ndarray:
+    """Lowest point above the table of the open hand moving straight in along its palm normal from
+    ``APPROACH_DISTANCE`` before the pose to the pose (exact: every point's height is affine in
+    the distance, so the path's lowest point is at one of its ends)."""
+    frames, pos, joints = np.asarray(frames), np.asarray(pos), open_hand_joints()
+    back = pos - APPROACH_DISTANCE * frames[..., :, 2]
+    return np.minimum(
+        hand_table_clearance(frames, pos, joints, table_z),
+        hand_table_clearance(frames, back, joints, table_z),
+    )
+
+
 def grasps_table_clearance(grasps: Grasps, table_z: float) -> dict[str, float]:
-    """{representation: the target hand's lowest point above the table plane ``table_z``}:
-    explicit at its target joints, constraint with the open hand."""
-    out = {}
+    """Lowest hand point above the table plane ``table_z`` per representation: ``explicit`` (the
+    hand at its target joints), ``constraint`` (the open hand with its index tip on the target),
+    and ``<kind>_approach`` (the open hand's straight approach to that pose,
+    :func:`approach_table_clearance`)."""
+    poses = {}
     if grasps.explicit is not None:
         e = grasps.explicit
-        frame = Rotation.from_quat(e.hand_quat, scalar_first=True).as_matrix()
-        out["explicit"] = float(
-            hand_table_clearance(frame, np.asarray(e.hand_pos), np.asarray(e.joints), table_z)
-        )
+        poses["explicit"] = (np.asarray(e.hand_pos), e.hand_quat, np.asarray(e.joints))
     if grasps.constraint is not None:
         pos, quat = hand_pose_of_constraint(grasps.constraint)
+        poses["constraint"] = (pos, quat, open_hand_joints())
+    out = {}
+    for kind, (pos, quat, joints) in poses.items():
         frame = Rotation.from_quat(quat, scalar_first=True).as_matrix()
-        out["constraint"] = float(hand_table_clearance(frame, pos, open_hand_joints(), table_z))
+        out[kind] = float(hand_table_clearance(frame, pos, joints, table_z))
+        out[f"{kind}_approach"] = float(approach_table_clearance(frame, pos, table_z))
     return out
 
 
@@ -459,8 +477,9 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
        :func:`functional_frame`, within ``ROLL_LIMIT_DEG``), its pitch about the finger axis (within
        ``PITCH_LIMIT_DEG``), the target's slide along the grip (:func:`_slides`) and the index
        flexion; each combination fixes the hand position (index tip on the target). Candidates:
-       with the object upright on the table (plane at its lowest point), the open hand of both
-       this pose and the constraint grasp it implies at least ``TABLE_MARGIN`` above the table;
+       with the object upright on the table (plane at its lowest point), this hand (index at its
+       flexion) and the open hand's approach to this pose and to the constraint's pose it implies
+       (:func:`approach_table_clearance`) at least ``TABLE_MARGIN`` above the table;
        palm and index not penetrating, no open digit deeper than ``PENETRATION_LIMIT``, palm
        within ``PALM_CONTACT_BAND`` of the object.
     2. For every candidate close the middle, ring+little and thumb until they touch
@@ -495,11 +514,9 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
     pos = targets[None, None, :, None] - np.einsum("rtij,qj->rtqi", frames, tips)[:, :, None]
     open_tip = hand.finger_points(open_hand_joints())["tip"][_INDEX]
     open_pos = targets[None, None] - (frames @ open_tip)[:, :, None]
-    f5 = frames[:, :, None, None]
-    table_ok = hand_table_clearance(f5, pos, joints, table_z) >= TABLE_MARGIN
-    table_ok &= (
-        hand_table_clearance(frames[:, :, None], open_pos, open_hand_joints(), table_z) >= TABLE_MARGIN
-    )[..., None]
+    table_ok = hand_table_clearance(frames[:, :, None, None], pos, joints, table_z) >= TABLE_MARGIN
+    table_ok &= approach_table_clearance(frames[:, :, None, None], pos, table_z) >= TABLE_MARGIN
+    table_ok &= (approach_table_clearance(frames[:, :, None], open_pos, table_z) >= TABLE_MARGIN)[..., None]
     cost = (
         ROLL_PENALTY * np.abs(rolls)[:, None, None, None]
         + PITCH_PENALTY * np.abs(pitches)[None, :, None, None]
@@ -555,6 +572,12 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
         "constraint_table_clearance": float(
             hand_table_clearance(frame, open_pos[r[n], t[n], s_[n]], open_hand_joints(), table_z)
         ),
+        "approach_table_clearance": float(
+            min(
+                approach_table_clearance(frame, hand_pos, table_z),
+                approach_table_clearance(frame, open_pos[r[n], t[n], s_[n]], table_z),
+            )
+        ),
         "index_target": [float(v) for v in target],
     }
     grasp = ExplicitGrasp(
@@ -575,11 +598,13 @@ def auto_grasps(obj: GeneratedObject) -> Grasps:
 
 
 __all__ = [
+    "APPROACH_DISTANCE",
     "TABLE_MARGIN",
     "TABLE_TOLERANCE",
     "ConstraintGrasp",
     "ExplicitGrasp",
     "Grasps",
+    "approach_table_clearance",
     "auto_grasps",
     "functional_axis",
     "index_target",
@@ -625,7 +650,8 @@ def _main(argv: Sequence[str] | None = None) -> None:
         rolls = [r["roll_deg"] for r in reports]
         pitches = [r["pitch_deg"] for r in reports]
         slides = np.array([r["slide"] for r in reports]) * 1000
-        table = min(min(r["table_clearance"], r["constraint_table_clearance"]) for r in reports) * 1000
+        keys = ("table_clearance", "constraint_table_clearance", "approach_table_clearance")
+        table = min(min(r[k] for k in keys) for r in reports) * 1000
         print(
             f"== {category}: palm gap {gaps.min():.1f}-{gaps.max():.1f} mm, worst penetration {worst:.1f} mm, "
             f"in contact {touching} of {len(reports)}, roll {min(rolls):.0f}..{max(rolls):.0f} deg, "

@@ -104,21 +104,31 @@ class Problem:
 
 
 def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
-    """Target hands below the table with the object upright (object frame z up, its lowest point
-    on the table: the lowest collision vertex, as the env stands it, else the mesh's): such a
-    target is unreachable from the curriculum's nominal start, so it is a problem, not a warning."""
+    """Target hands (and the open hand's straight approach to them, the curriculum's first stage)
+    below the table with the object upright (object frame z up, its lowest point on the table:
+    the lowest collision vertex, as the env stands it, else the mesh's): such a target is
+    unreachable from the curriculum's nominal start, so it is a problem, not a warning."""
     from fcg.dataset_tools.collision import load_collision
-    from fcg.dataset_tools.grasps import TABLE_TOLERANCE, grasps_table_clearance
+    from fcg.dataset_tools.grasps import APPROACH_DISTANCE, TABLE_TOLERANCE, grasps_table_clearance
 
     table_z = float(meta["bbox_min"][2])
     try:
         table_z = float(load_collision(folder / "collision.npz")[..., 2].min())
     except NPZ_ERRORS:
         pass  # reported by the collision check; the mesh's lowest point stands in
+
+    def what(key: str) -> str:
+        kind, _, approach = key.partition("_")
+        return (
+            f"the open hand's {APPROACH_DISTANCE * 100:.0f} cm approach to the {kind} target"
+            if approach
+            else (f"the {kind} target hand")
+        )
+
     return [
-        f"{GRASPS}: the {kind} target hand reaches {-clear * 1000:.1f} mm into the table with the object "
-        f"upright (more than {TABLE_TOLERANCE * 1000:.0f} mm allowed): unreachable, re-annotate it"
-        for kind, clear in grasps_table_clearance(grasps, table_z).items()
+        f"{GRASPS}: {what(key)} reaches {-clear * 1000:.1f} mm into the table with the object upright "
+        f"(more than {TABLE_TOLERANCE * 1000:.0f} mm allowed): unreachable, re-annotate it"
+        for key, clear in grasps_table_clearance(grasps, table_z).items()
         if clear < -TABLE_TOLERANCE
     ]
 

@@ -232,7 +232,8 @@ def test_auto_grasps_for_the_whole_default_dataset():
             )
             assert report["min_clearance"] > -0.003, (obj.instance_id, report)
             assert sum(report["contacts"].values()) >= 2, (obj.instance_id, report)
-            assert min(report["table_clearance"], report["constraint_table_clearance"]) >= TABLE_MARGIN
+            keys = ("table_clearance", "constraint_table_clearance", "approach_table_clearance")
+            assert min(report[k] for k in keys) >= TABLE_MARGIN, (obj.instance_id, report)
 
 
 def test_first_contact_picks_the_first_touching_value():
@@ -303,17 +304,31 @@ def test_grasps_table_clearance_places_the_constraint_hand_by_its_open_index_tip
     # Identity orientation, index tip 5 cm up: the hand origin is tip_z below it, its back face 3 cm lower.
     grasps = parse_grasps({"constraint": {"index_tip": [0.0, 0.0, 0.05], "hand_quat": [1, 0, 0, 0]}})
     clear = grasps_table_clearance(grasps, 0.0)
-    assert clear == {"constraint": pytest.approx(0.05 - tip[2] - 0.03)}
+    at_target = 0.05 - tip[2] - 0.03
+    assert clear == {
+        "constraint": pytest.approx(at_target),
+        "constraint_approach": pytest.approx(at_target - 0.05),
+    }
+
+
+def test_approach_distance_is_the_curriculums_first_stage_offset():
+    from fcg.dataset_tools.grasps import APPROACH_DISTANCE
+    from fcg.env.env import NEAR_OFFSET
+
+    assert APPROACH_DISTANCE == NEAR_OFFSET
 
 
 def test_auto_grasps_clear_the_table_with_the_object_upright(auto):
-    """Mugs' handles are low: the hand must slide/pitch so that palm and digits stay above the table."""
+    """Mugs' handles are low: the hand must slide/pitch so that palm and digits stay above the
+    table, at the target and on the open hand's approach to it."""
     for iid, (obj, grasps, _, report) in auto.items():
         table_z = obj.mesh.bounds[0][2]
         clear = grasps_table_clearance(grasps, table_z)
         assert min(clear.values()) >= TABLE_MARGIN - 1e-9, (iid, clear)
         assert clear["explicit"] == pytest.approx(report["table_clearance"])
         assert clear["constraint"] == pytest.approx(report["constraint_table_clearance"])
+        approach = min(clear["explicit_approach"], clear["constraint_approach"])
+        assert approach == pytest.approx(report["approach_table_clearance"])
 
 
 def test_mug_without_pitch_fails_its_bake_naming_the_instance(monkeypatch):
@@ -330,13 +345,22 @@ def test_validate_reports_a_target_hand_in_the_table(tmp_path):
     from fcg.dataset_tools.manifest import _grasps_in_table
 
     meta = {"bbox_min": [-0.05, -0.05, 0.0], "bbox_max": [0.05, 0.05, 0.1]}  # no collision.npz: the mesh's
-    low = parse_grasps({"explicit": {"hand_pos": [0, 0, 0.02], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}})
-    (reason,) = _grasps_in_table(tmp_path, meta, low)
-    assert "explicit target hand reaches 10.0 mm into the table" in reason
-    high = parse_grasps(
-        {"explicit": {"hand_pos": [0, 0, 0.04], "hand_quat": [1, 0, 0, 0], "joints": [0] * 5}}
-    )
-    assert _grasps_in_table(tmp_path, meta, high) == []
+
+    def explicit(z: float, quat) -> Grasps:
+        return parse_grasps({"explicit": {"hand_pos": [0, 0, z], "hand_quat": quat, "joints": [0] * 5}})
+
+    # Palm facing down (180 deg about x), open hand: the open thumb (z -10 mm, radius 10.5 mm) is
+    # lowest, 0.5 mm below the palm surface; the approach backs off upwards.
+    down = [0.0, 1.0, 0.0, 0.0]
+    reasons = _grasps_in_table(tmp_path, meta, explicit(-0.01, down))
+    assert len(reasons) == 2, reasons
+    assert "the explicit target hand reaches 10.5 mm into the table" in reasons[0]
+    assert "approach to the explicit target reaches 10.5 mm" in reasons[1]
+    assert _grasps_in_table(tmp_path, meta, explicit(0.01, down)) == []
+    # Palm facing up: the target clears the table (back face 3 mm above it) but the approach from
+    # 5 cm below does not.
+    (reason,) = _grasps_in_table(tmp_path, meta, explicit(0.033, [1, 0, 0, 0]))
+    assert "the open hand's 5 cm approach to the explicit target reaches 47.0 mm" in reason
 
 
 def test_mug_target_hands_clear_the_table_with_the_real_robot(auto, tmp_path):
@@ -353,8 +377,8 @@ def test_mug_target_hands_clear_the_table_with_the_real_robot(auto, tmp_path):
     save_collision(tmp_path / "collision.npz", np.asarray(obj.mesh.convex_hull.vertices)[None])
     save_grasps(tmp_path / "grasps.json", grasps)
     result = check_instance(tmp_path, load_config().robot)
-    for kind in ("explicit", "constraint"):
-        r = result[kind]
+    assert set(result) == {"explicit", "explicit_approach", "constraint", "constraint_approach"}
+    for kind, r in result.items():
         assert r["hand_table"] == 0.0 and r["arm_table"] == 0.0, (kind, r)  # no contact with the table
         assert r["hand_low"] >= TABLE_MARGIN - 1e-4, (kind, r)
         assert r["hand_low"] == pytest.approx(r["hand_low_analytic"], abs=1e-4), (kind, r)

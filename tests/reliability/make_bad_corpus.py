@@ -61,12 +61,14 @@ def meshes(out: Path) -> None:
     (out / "wrong_suffix.txt").write_text(_obj(box.vertices, box.faces))
 
 
+# Palm facing down (180 deg about x): the hand and its approach from above stay off the table
+# (validate rejects targets in the table with the object upright).
 GOOD_EXPLICIT = {
     "hand_pos": [0.0, 0.0, 0.08],
-    "hand_quat": [1.0, 0.0, 0.0, 0.0],
+    "hand_quat": [0.0, 1.0, 0.0, 0.0],
     "joints": [0.1, 0.2, 0.3, 0.3, 0.3],
 }
-GOOD_CONSTRAINT = {"index_tip": [0.02, 0.0, 0.0], "hand_quat": [1.0, 0.0, 0.0, 0.0]}
+GOOD_CONSTRAINT = {"index_tip": [0.02, 0.0, 0.0], "hand_quat": [0.0, 1.0, 0.0, 0.0]}
 
 
 def grasps(out: Path) -> None:
