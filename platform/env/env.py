@@ -303,12 +303,8 @@ class Env:
             arm_dof=self.arm_dof, arm_range=self.arm_range, hand_qpos=self.hand_qpos,
             open_fingers=self.hand_ctrl_range[:, 0], tip_sites=self.tip_sites,
         )  # fmt: skip
-        targets = np.asarray(self.targets, np.float64)
-        if self.representation == "explicit":
-            hand_targets = [(t[:3], t[3:7]) for t in targets]
-        else:  # the hand position that puts the open hand's index tip on the target point
-            tip = S.index_tip_in_hand(m, chain, int(self.tip_sites[FINGERS.index("index")]))
-            hand_targets = [(t[:3] - np.asarray(quat_rotate(t[3:7], tip)), t[3:7]) for t in targets]
+        tip = S.index_tip_in_hand(m, chain, int(self.tip_sites[FINGERS.index("index")]))
+        hand_targets = [self._start_hand_target(inst, tip) for inst in self.instances]
         nominal = S.nominal_starts(
             m, chain, self.neutral_arm, self.base_pos, self.table_height, DROP_CLEARANCE,
             [np.asarray(v) for v in self.vertices], hand_targets, NEAR_OFFSET,
@@ -324,6 +320,19 @@ class Env:
                 m, chain, self.neutral_arm, self.table_height, init.hand_height, ARM_SPREAD, ARM_BANK_SIZE
             )
         )
+
+    @staticmethod
+    def _start_hand_target(inst: Instance, tip_in_hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The hand pose (object frame) the nominal start backs away from: the explicit grasp's
+        hand pose whenever the instance has one (also for the constraint representation: the
+        open hand placed by its straight index tip alone sits inside drills and spray bottles,
+        measured by ``fcg.dataset_tools.grasp_reach``), else the pose that puts the open hand's
+        index tip on the constraint's target point."""
+        if inst.grasp_explicit is not None:
+            g = np.asarray(inst.grasp_explicit, np.float64)
+            return g[:3], g[3:7]
+        g = np.asarray(inst.grasp_constraint, np.float64)
+        return g[:3] - np.asarray(quat_rotate(g[3:7], tip_in_hand)), g[3:7]
 
     def _max_jacobian_det(self, m: mujoco.MjModel, samples: int = 2000) -> float:
         """Largest |det J| (6x6 hand-site Jacobian over the arm dofs) seen over random arm poses."""
