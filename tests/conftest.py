@@ -18,3 +18,26 @@ def _shared_jax_cache(tmp_path_factory):
     mp.setenv("FCG_HOME", str(tmp_path_factory.mktemp("fcg-home")))
     yield
     mp.undo()
+
+
+FAST_BAKE = [
+    "dataset.instances_per_category=1",
+    "dataset.train_per_category=1",
+    "dataset.coacd.resolution=300",
+    "dataset.coacd.mcts_iterations=10",
+    "dataset.coacd.preprocess_resolution=20",
+    "dataset.sdf.resolution=16",
+]
+
+
+@pytest.fixture(scope="session")
+def smoke_dataset(tmp_path_factory):
+    """The smoke preset's config over a quickly baked dataset (one instance per category, coarse
+    CoACD and SDF) under tmp: what the real MJX env needs, baked once per session."""
+    from fcg.config import load_config
+    from fcg.dataset_tools.bake import bake_dataset
+
+    root = tmp_path_factory.mktemp("smoke-dataset")
+    config = load_config("smoke", [*FAST_BAKE, f"dataset.root={root}"])
+    bake_dataset(config.dataset)
+    return config

@@ -28,19 +28,8 @@ def test_exception_mid_write_keeps_old_content(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["ckpt.bin"]
 
 
-def test_disk_full_keeps_old_content(tmp_path, monkeypatch):
-    target = tmp_path / "ckpt.bin"
-    atomic.write_bytes(target, b"old")
-
-    def full(fd):
-        raise OSError(errno.ENOSPC, "No space left on device")
-
-    monkeypatch.setattr(atomic.os, "fsync", full)
-    with pytest.raises(OSError, match="No space"):
-        atomic.write_bytes(target, b"new" * 1000)
-    monkeypatch.undo()
-    assert target.read_bytes() == b"old"
-    assert [p.name for p in tmp_path.iterdir()] == ["ckpt.bin"]
+# Disk full (old content kept, no temp file, an FcgError naming the target):
+# tests/test_reliability_foundation.py::test_disk_full_is_an_fcg_error_naming_the_target
 
 
 @pytest.fixture

@@ -5,24 +5,10 @@ import pytest
 from fcg.config import load_config
 from fcg.errors import FcgError
 
-FAST_BAKE = [
-    "dataset.instances_per_category=1",
-    "dataset.train_per_category=1",
-    "dataset.coacd.resolution=300",
-    "dataset.coacd.mcts_iterations=10",
-    "dataset.coacd.preprocess_resolution=20",
-    "dataset.sdf.resolution=16",
-]
-
 
 @pytest.fixture(scope="module")
-def config(tmp_path_factory):
-    from fcg.dataset_tools.bake import bake_dataset
-
-    root = tmp_path_factory.mktemp("ds")
-    config = load_config("smoke", [*FAST_BAKE, f"dataset.root={root}"])
-    bake_dataset(config.dataset)
-    return config
+def config(smoke_dataset):
+    return smoke_dataset
 
 
 def test_make_env_builds_the_robot_env_over_the_split(config):

@@ -126,18 +126,27 @@ def _ik_errors(q_start, q_target, iterations):
 
 
 def test_ik_converges_on_1000_reachable_targets():
-    """Targets = FK of random joints (away from singularities); start 0.3 rad away per joint."""
+    """Targets = FK of random joints (away from singularities); start 0.3 rad away per joint.
+
+    20 iterations miss a few targets: each miss lies near a singularity (|det J| < J_MAX, where
+    r_MP steers the policy away) and only needs more iterations (all converge in 40)."""
     rng = np.random.default_rng(4)
     q_target = rng.uniform(-math.pi, math.pi, (1000, 6))
     q_target[:, 2] = rng.uniform(0.3, 2.8, 1000) * rng.choice([-1, 1], 1000)  # elbow bent
     q_target[:, 4] = rng.uniform(0.3, 2.8, 1000) * rng.choice([-1, 1], 1000)  # wrist not singular
     q_start = q_target + rng.uniform(-0.3, 0.3, q_target.shape)
-    pos_err, rot_err, q = _ik_errors(q_start, q_target, iterations=20)
-    ok = (pos_err < 1e-3) & (rot_err < 0.01)
-    print(f"IK 20 iterations from 0.3 rad away: success {ok.mean():.1%}, worst position error "
-          f"{pos_err.max() * 1000:.3f} mm, worst rotation error {rot_err.max():.4f} rad")  # fmt: skip
-    assert ok.mean() >= 0.99
-    assert (q >= M.ARM_RANGE[:, 0] - 1e-6).all() and (q <= M.ARM_RANGE[:, 1] + 1e-6).all()
+    manipulability = np.asarray(jax.vmap(K.manipulability)(jnp.asarray(q_target)))
+    q = q_start
+    for iterations in (20, 40):  # the second pass continues the first for 20 more iterations
+        pos_err, rot_err, q = _ik_errors(q, q_target, iterations=20)
+        ok = (pos_err < 1e-3) & (rot_err < 0.01)
+        print(f"IK {iterations} iterations from 0.3 rad away: success {ok.mean():.1%}, worst position error "
+              f"{pos_err.max() * 1000:.3f} mm, worst rotation error {rot_err.max():.4f} rad; misses at "
+              f"|det J| {[round(float(m), 4) for m in manipulability[~ok]]} (J_MAX {K.J_MAX})")  # fmt: skip
+        assert (q >= M.ARM_RANGE[:, 0] - 1e-6).all() and (q <= M.ARM_RANGE[:, 1] + 1e-6).all()
+        if iterations == 20:
+            assert ok.mean() >= 0.99 and np.all(manipulability[~ok] < K.J_MAX)
+    assert ok.all()
 
 
 def test_ik_tracks_small_control_step_displacements():

@@ -1,4 +1,6 @@
-"""Quaternion and frame math in JAX, quaternions ``(w, x, y, z)`` (MuJoCo's order).
+"""Quaternion and frame math in JAX, quaternions ``(w, x, y, z)`` (MuJoCo's order). The basics
+(``quat_mul``, ``quat_conj``, ``quat_normalize``, ``quat_rotate``) are ``fcg.utils.quat``'s, shared
+with the recorder's numpy code.
 
 Every function works on the last axis and broadcasts over leading axes, so the same code serves
 one env, a batch of envs and a batch of points.
@@ -8,42 +10,12 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-
-def quat_mul(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
-    """Hamilton product ``a * b`` (rotate by b first, then by a)."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return jnp.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q: jnp.ndarray) -> jnp.ndarray:
-    """Conjugate; the inverse of a unit quaternion."""
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
-
-
-def quat_normalize(q: jnp.ndarray) -> jnp.ndarray:
-    return q / jnp.maximum(jnp.linalg.norm(q, axis=-1, keepdims=True), 1e-12)
+from fcg.utils.quat import quat_conj, quat_mul, quat_normalize, quat_rotate  # noqa: F401 (re-exported)
 
 
 def quat_canonical(q: jnp.ndarray) -> jnp.ndarray:
     """The same rotation with ``w >= 0``: q and -q are one rotation, the policy should see one."""
     return jnp.where(q[..., :1] < 0, -q, q)
-
-
-def quat_rotate(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
-    """Rotate vectors ``v [...,3]`` by unit quaternions ``q [...,4]`` (v' = q v q^-1)."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * jnp.cross(u, v)
-    return v + w * t + jnp.cross(u, t)
 
 
 def quat_rotate_inv(q: jnp.ndarray, v: jnp.ndarray) -> jnp.ndarray:
