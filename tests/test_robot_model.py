@@ -66,23 +66,71 @@ def test_hold_points_jax_equals_numpy():
     np.testing.assert_allclose(np.asarray(got), hand.hold_points(tips, mids), atol=1e-6)
 
 
-def test_couplings_keep_their_ratios_under_load(robot):
-    """External torques on the follower joints (0.2 N m, opposing flexion) while the actuators hold
-    mid-range targets: every follower stays within 0.02 rad of ratio * leader."""
-    model, data = robot
+LOAD_STEPS = 240  # 2 s at dt 1/120
+
+
+def _load(step):
+    """0.2 N m on every follower joint, alternating sign every 30 steps (opposing, then helping
+    flexion)."""
+    return -0.2 if step % 60 < 30 else 0.2
+
+
+def _loaded_hand_start(model, data) -> list[int]:
+    """Neutral arm, actuators holding mid-range targets; the follower joints' dof addresses."""
     mujoco.mj_resetData(model, data)
     data.qpos[:6] = M.NEUTRAL_ARM_Q
     data.ctrl[:6] = M.NEUTRAL_ARM_Q
     data.ctrl[6:] = hand.ACTUATED_RANGE.mean(axis=1)
-    followers = [model.joint(f).dofadr[0] for f, _, _ in hand.COUPLINGS]
-    for step in range(240):
+    return [int(model.joint(f).dofadr[0]) for f, _, _ in hand.COUPLINGS]
+
+
+def _coupling_errors(model, qpos) -> dict[str, float]:
+    """|q_follower - ratio * q_leader| of every coupling."""
+    qpos = np.asarray(qpos)
+    at = lambda name: qpos[model.joint(name).qposadr[0]]  # noqa: E731
+    return {f: abs(at(f) - ratio * at(leader)) for f, leader, ratio in hand.COUPLINGS}
+
+
+def test_couplings_keep_their_ratios_under_load(robot):
+    """External torques on the follower joints while the actuators hold mid-range targets (CPU
+    MuJoCo): every follower stays within 0.02 rad of ratio * leader."""
+    model, data = robot
+    followers = _loaded_hand_start(model, data)
+    for step in range(LOAD_STEPS):
         data.qfrc_applied[:] = 0
-        data.qfrc_applied[followers] = -0.2 if step % 60 < 30 else 0.2  # alternating load
+        data.qfrc_applied[followers] = _load(step)
         mujoco.mj_step(model, data)
-    for follower, leader, ratio in hand.COUPLINGS:
-        qf = data.qpos[model.joint(follower).qposadr[0]]
-        ql = data.qpos[model.joint(leader).qposadr[0]]
-        assert abs(qf - ratio * ql) < 0.02, (follower, qf, ratio * ql)
+    errors = _coupling_errors(model, data.qpos)
+    print(f"coupling errors under load, CPU MuJoCo: max {max(errors.values()):.4f} rad")
+    assert max(errors.values()) < 0.02, errors
+
+
+@pytest.mark.slow
+def test_couplings_keep_their_ratios_under_load_in_mjx(robot):
+    """The same load in MJX (what the env steps): the equality constraints hold there too, and the
+    hand ends where CPU MuJoCo puts it."""
+    from mujoco import mjx
+
+    model, data = robot
+    followers = jnp.asarray(_loaded_hand_start(model, data))
+    mjx_model = mjx.put_model(model)
+
+    def loaded_step(step, d):
+        torque = jnp.where(step % 60 < 30, _load(0), _load(30))
+        return mjx.step(mjx_model, d.replace(qfrc_applied=jnp.zeros(model.nv).at[followers].set(torque)))
+
+    run = jax.jit(lambda d: jax.lax.fori_loop(0, LOAD_STEPS, loaded_step, d))
+    start = time.perf_counter()
+    qpos = np.asarray(run(mjx.put_data(model, data)).qpos)
+    errors = _coupling_errors(model, qpos)
+    print(f"coupling errors under load, MJX: max {max(errors.values()):.4f} rad "
+          f"({time.perf_counter() - start:.0f} s incl. compile)")  # fmt: skip
+    assert np.all(np.isfinite(qpos)) and max(errors.values()) < 0.02, errors
+    for step in range(LOAD_STEPS):  # CPU reference from the same start
+        data.qfrc_applied[:] = 0
+        data.qfrc_applied[np.asarray(followers)] = _load(step)
+        mujoco.mj_step(model, data)
+    np.testing.assert_allclose(qpos[6:], data.qpos[6:], atol=0.01)
 
 
 def test_arm_tracks_30hz_targets_without_oscillation(robot):
@@ -164,8 +212,13 @@ def test_bad_hulls_name_the_problem():
 
 @pytest.mark.slow
 def test_mjx_step_runs_and_matches_cpu():
-    """The scene goes through mjx.put_model and mjx.step (JAX backend); after 0.1 s the object
-    height agrees with CPU MuJoCo. Compiling takes minutes on a 2-core CPU."""
+    """The scene goes through mjx.put_model and mjx.step (JAX backend): an object dropped from
+    2 cm comes to rest where CPU MuJoCo puts it (height within 1 mm after 0.5 s), and the arm holds
+    the same pose.
+
+    Not compared: the impact. For this sharp 8-vertex hull MJX kept one penetrating object-table
+    contact where CPU MuJoCo kept two or three, and the object sank up to 2.6 cm into the table for
+    about 0.2 s (CPU: at most 4.4 mm) before settling at the same pose (docs/robot.md)."""
     from mujoco import mjx
 
     model = S.build_scene(random_hulls(1, 8), RobotConfig()).compile()
@@ -173,14 +226,14 @@ def test_mjx_step_runs_and_matches_cpu():
     data.qpos[:6] = data.ctrl[:6] = M.NEUTRAL_ARM_Q
     data.qpos[model.joint("object_free").qposadr[0] + 2] += 0.02  # dropped from 2 cm
     mjx_model = mjx.put_model(model)
-    mjx_data = mjx.put_data(model, data)
-    step = jax.jit(mjx.step)
+    steps = 60
+    run = jax.jit(lambda d: jax.lax.fori_loop(0, steps, lambda _, x: mjx.step(mjx_model, x), d))
     start = time.perf_counter()
-    for _ in range(12):
-        mjx_data = step(mjx_model, mjx_data)
+    qpos = np.asarray(run(mjx.put_data(model, data)).qpos)
+    print(f"mjx: {steps} steps incl. compile {time.perf_counter() - start:.0f} s")
+    for _ in range(steps):
         mujoco.mj_step(model, data)
-    print(f"mjx: 12 steps incl. compile {time.perf_counter() - start:.0f} s")
     adr = model.joint("object_free").qposadr[0]
-    assert not bool(jnp.isnan(mjx_data.qpos).any())
-    assert float(mjx_data.qpos[adr + 2]) == pytest.approx(data.qpos[adr + 2], abs=2e-3)
-    np.testing.assert_allclose(np.asarray(mjx_data.qpos[:6]), data.qpos[:6], atol=1e-3)
+    assert np.all(np.isfinite(qpos))
+    assert qpos[adr + 2] == pytest.approx(data.qpos[adr + 2], abs=1e-3)
+    np.testing.assert_allclose(qpos[:6], data.qpos[:6], atol=1e-3)
