@@ -94,6 +94,7 @@ class Kill:
     lost_s: float  # training wall time between the newest checkpoint and the last logged step
     lost_steps: int
     torn_line: bool
+    first_checkpoint_s: float | None  # start of the process -> its first checkpoint (None: none)
 
 
 def _wait_for(pred, proc: subprocess.Popen, timeout: float) -> bool:
@@ -112,7 +113,29 @@ def _this_process_checkpointed(folder: Path, since_wall: float) -> bool:
     return bool(paths) and paths[-1].stat().st_mtime > since_wall
 
 
-def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: int) -> list[Kill]:
+@dataclass(frozen=True)
+class Task:
+    """What is trained: ``fcg train`` arguments and how long a process may take to its first
+    checkpoint (import, env construction, compile or a compilation-cache load)."""
+
+    args: tuple[str, ...]
+    startup_s: float
+
+
+TOY = Task(("--preset", "toy"), startup_s=120.0)
+
+
+def real_env_task(dataset_root: str) -> Task:
+    """The smoke preset on the MJX env (UR5e + hand, a baked dataset), 4 envs x 4 steps an update.
+    A cold compile of the update takes minutes on the loaded 2-core CPU."""
+    sets = {"dataset.root": dataset_root, "ppo.num_envs": 4, "ppo.rollout_steps": 4, "ppo.num_minibatches": 2,
+            "ppo.update_epochs": 1, "logging.tensorboard": "false"}  # fmt: skip
+    return Task(("--preset", "smoke", *(a for k, v in sets.items() for a in ("--set", f"{k}={v}"))), 1200.0)
+
+
+def kill_and_resume(
+    tmp_path: Path, moments: list[str], total_steps: int, seed: int, task: Task = TOY
+) -> list[Kill]:
     """Kill one process per entry of ``moments`` (after resuming the previous), then finish.
 
     ``random``: 0-12 s after the process registered (import, compile, training alike);
@@ -123,7 +146,7 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
     kills = len(moments)
     root = tmp_path / "runs"
     env = {**os.environ, "FCG_TEST_CHECKPOINT_DELAY_S": str(WRITE_DELAY_S), "COLUMNS": "200"}
-    first = ["train", "--preset", "toy", "--root", str(root), "--name", "killed", *_config_args(total_steps)]
+    first = ["train", *task.args, "--root", str(root), "--name", "killed", *_config_args(total_steps)]
     run_id = None
     log: list[Kill] = []
     for i in range(kills + 1):
@@ -142,7 +165,7 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
                 run_id = Registry(root).ids()[0]
             run_dir = root / run_id
             if i == kills:  # the last process runs to the end
-                proc.wait(timeout=600)
+                proc.wait(timeout=task.startup_s + 600)
                 assert proc.returncode == 0, log_path.read_text()
                 break
 
@@ -157,9 +180,9 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
                 assert _wait_for(alive_and_registered, proc, 120), "trainer never started"
                 row = fcg_ls_status(root, run_id)
                 assert " running " in row and "stale" not in row, row
-                assert _wait_for(lambda d=run_dir: any(d.glob("checkpoints/.ckpt-*.tmp")), proc, 60), (
-                    "never saw a checkpoint being written"
-                )
+                assert _wait_for(
+                    lambda d=run_dir: any(d.glob("checkpoints/.ckpt-*.tmp")), proc, task.startup_s
+                ), "never saw a checkpoint being written"
                 time.sleep(rng.uniform(0.0, 0.8 * WRITE_DELAY_S))
             else:
                 assert _wait_for(alive_and_registered, proc, 120), "trainer never started"
@@ -169,7 +192,7 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
                     assert _wait_for(
                         lambda d=run_dir, t=started_wall: _this_process_checkpointed(d / "checkpoints", t),
                         proc,
-                        120,
+                        task.startup_s,
                     ), "no checkpoint written"
                     time.sleep(rng.uniform(0.0, INTERVAL_S))
                 else:
@@ -202,8 +225,14 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
             last = records[-1]
             lost_steps = max(0, last["step"] - int(newest["env_steps"]))
             lost_s = max(0.0, float(last["wall_time"]) - float(newest["wall_time"]))
-            assert lost_s <= INTERVAL_S + SLACK_S, (lost_s, last, newest)
-        log.append(Kill(moment, after, lost_s, lost_steps, torn))
+            # A process's first update carries its compile or cache load in the run's wall time (the
+            # real env: ~40-240 s here); the trainer checkpoints right after it, so losing that one
+            # update is the most a restart can cost besides an interval.
+            one_update = int(newest["env_steps"]) // max(int(newest["update"]), 1)
+            assert lost_s <= INTERVAL_S + SLACK_S or lost_steps <= one_update, (lost_s, last, newest)
+        own = [p.stat().st_mtime - started_wall for p in list_checkpoints(run_dir / "checkpoints")]
+        first_checkpoint_s = min((t for t in own if t > 0), default=None)
+        log.append(Kill(moment, after, lost_s, lost_steps, torn, first_checkpoint_s))
     # --- the end: finished, the record is whole
     meta = json.loads((root / run_id / "meta.json").read_text())
     assert meta["status"] == "finished"
@@ -221,6 +250,7 @@ def kill_and_resume(tmp_path: Path, moments: list[str], total_steps: int, seed: 
 def _report(log: list[Kill], tmp_path: Path) -> None:
     lines = [
         f"{k.moment:16s} after {k.after_s:5.1f} s: lost {k.lost_s:4.1f} s / {k.lost_steps:7d} steps"
+        + (f", first checkpoint {k.first_checkpoint_s:5.1f} s after start" if k.first_checkpoint_s else "")
         + (" (torn metrics line)" if k.torn_line else "")
         for k in log
     ]
@@ -237,4 +267,17 @@ def test_two_kills_then_resume_to_the_end(tmp_path):
 def test_twenty_kills_then_resume_to_the_end(tmp_path):
     moments = ["random", "checkpoint-write", "after-checkpoint"] * 7
     log = kill_and_resume(tmp_path, moments[:20], total_steps=2_000_000, seed=int(time.time()))
+    _report(log, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(3600)  # a cold compile of the update took 12 min on the loaded 2-core CPU
+def test_kills_of_a_real_env_run_then_resume_to_the_end(tmp_path, smoke_dataset):
+    """The smoke preset on the MJX env: killed after a checkpoint (the compile is cached by then),
+    at a random moment (mostly while tracing or loading the cached update) and inside a checkpoint
+    write, then resumed to the end. Prints each process's time from start to its first update."""
+    task = real_env_task(smoke_dataset.dataset.root)
+    log = kill_and_resume(
+        tmp_path, ["after-checkpoint", "random", "checkpoint-write"], 3200, seed=2, task=task
+    )
     _report(log, tmp_path)
