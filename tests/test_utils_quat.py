@@ -35,7 +35,7 @@ def test_numpy_in_numpy_float64_out_equal_to_scipy():
 def test_jax_in_jax_out_inside_jit_and_equal_to_numpy():
     a, b = _random_quats(8, 3), _random_quats(8, 4)
     got = jax.jit(lambda x, y: Q.quat_rotate(Q.quat_mul(x, Q.quat_conj(y)), jnp.ones(3)))(a, b)
-    assert isinstance(got, jax.Array)
+    assert isinstance(got, jax.Array) and isinstance(Q.quat_mul(jnp.ones(4), [1.0, 0, 0, 0]), jax.Array)
     want = Q.quat_rotate(Q.quat_mul(a, Q.quat_conj(b)), np.ones(3))
     np.testing.assert_allclose(np.asarray(got), want, atol=1e-5)
 
