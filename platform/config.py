@@ -323,6 +323,15 @@ class EvalConfig(Section):
     close_steps: int = Field(30, ge=1, description="explicit: steps to close the hand after pre-grasp")
     lift_steps: int = Field(45, ge=1, description="explicit: steps to lift after closing")
     lift_height: float = Field(0.15, gt=0, description="explicit: lift to confirm the grasp, m")
+    lift_fraction: float = Field(
+        0.5, gt=0, le=1, description="explicit: the object's lowest point must rise this share of lift_height"
+    )
+    hold_position_tolerance: float = Field(
+        0.02, gt=0, description="explicit: hand position error vs. the target after the lift, m"
+    )
+    hold_rotation_tolerance: float = Field(
+        0.3, gt=0, description="explicit: hand rotation error vs. the target after the lift, rad"
+    )
     record_rollouts: int = Field(3, ge=0, description="episodes written to MCAP per eval")
     num_envs: int = Field(1024, ge=1)
 

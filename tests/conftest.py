@@ -18,3 +18,27 @@ def _shared_jax_cache(tmp_path_factory):
     mp.setenv("FCG_HOME", str(tmp_path_factory.mktemp("fcg-home")))
     yield
     mp.undo()
+
+
+# The smallest bake that still runs the real pipeline: one instance per category (train split).
+FAST_BAKE = [
+    "dataset.instances_per_category=1",
+    "dataset.train_per_category=1",
+    "dataset.coacd.resolution=300",
+    "dataset.coacd.mcts_iterations=10",
+    "dataset.coacd.preprocess_resolution=20",
+    "dataset.sdf.resolution=16",
+]
+
+
+@pytest.fixture(scope="session")
+def baked_smoke_config(tmp_path_factory):
+    """The smoke config over a dataset baked once per session with FAST_BAKE (3 train instances:
+    a drill, a mug, a spray bottle)."""
+    from fcg.config import load_config
+    from fcg.dataset_tools.bake import bake_dataset
+
+    root = tmp_path_factory.mktemp("ds")
+    config = load_config("smoke", [*FAST_BAKE, f"dataset.root={root}"])
+    bake_dataset(config.dataset)
+    return config

@@ -5,24 +5,10 @@ import pytest
 from fcg.config import load_config
 from fcg.errors import FcgError
 
-FAST_BAKE = [
-    "dataset.instances_per_category=1",
-    "dataset.train_per_category=1",
-    "dataset.coacd.resolution=300",
-    "dataset.coacd.mcts_iterations=10",
-    "dataset.coacd.preprocess_resolution=20",
-    "dataset.sdf.resolution=16",
-]
-
 
 @pytest.fixture(scope="module")
-def config(tmp_path_factory):
-    from fcg.dataset_tools.bake import bake_dataset
-
-    root = tmp_path_factory.mktemp("ds")
-    config = load_config("smoke", [*FAST_BAKE, f"dataset.root={root}"])
-    bake_dataset(config.dataset)
-    return config
+def config(baked_smoke_config):
+    return baked_smoke_config
 
 
 def test_make_env_builds_the_robot_env_over_the_split(config):
@@ -32,13 +18,27 @@ def test_make_env_builds_the_robot_env_over_the_split(config):
     assert env.num_envs == 4 and env.action_size == 11
     assert env.obs_size == 57  # explicit representation (SPEC.md)
     assert sorted(i.category for i in env.instances) == ["drill", "mug", "spray_bottle"]
+    assert env.episode_steps == config.env.episode_steps and env.mode == "train"
+
+
+def test_make_env_eval_mode_uses_the_eval_split_and_step_limit(config):
+    from fcg.env import make_env
+
+    cfg = config.model_copy(deep=True)
+    cfg.env.split, cfg.eval.split = "test", "train"  # the bake has no test instances
+    env = make_env(cfg, num_envs=6, mode="eval")
+    assert env.mode == "eval" and env.episode_steps == cfg.eval.episode_steps == 300
+    assert env.initial_stage == env.num_stages - 1
+    cfg.eval.split = "test"
+    with pytest.raises(FcgError, match="no instances of split 'test'"):
+        make_env(cfg, num_envs=6, mode="eval")
 
 
 def test_make_env_refuses_what_it_cannot_do(config, tmp_path):
     from fcg.env import make_env
 
-    with pytest.raises(FcgError, match="no evaluation mode"):
-        make_env(config, num_envs=4, mode="eval")
+    with pytest.raises(FcgError, match="env mode 'replay'"):
+        make_env(config, num_envs=4, mode="replay")
     missing = load_config("smoke", [f"dataset.root={tmp_path / 'nothing'}"])
     with pytest.raises(FcgError, match="no dataset there"):
         make_env(missing, num_envs=4)

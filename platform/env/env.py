@@ -30,6 +30,7 @@ from fcg.env.math import (
     axis_angle_to_quat,
     euler_to_quat,
     point_to_frame,
+    pose_from_frame,
     pose_in_frame,
     quat_conj,
     quat_distance,
@@ -39,6 +40,7 @@ from fcg.env.math import (
     quat_to_rotvec,
     yaw_quat,
 )
+from fcg.env.scripted import closing_fingers, grasp_held, lift_goal, pose_action
 from fcg.env.sdf import SdfBank, sdf_query, stack_sdfs
 from fcg.errors import DatasetError, FcgError
 
@@ -166,11 +168,21 @@ def _apply_physics_options(spec: mujoco.MjSpec, cfg: Config) -> None:
 
 
 class Env:
-    """The batched env over ``instances`` (all share K hulls of V vertices)."""
+    """The batched env over ``instances`` (all share K hulls of V vertices).
 
-    def __init__(self, config: Config, instances: list[Instance], num_envs: int, scene_fn=None):
+    ``mode='eval'`` is the paper's evaluation protocol (docs/env.md "Evaluation mode"): slot ``i``
+    always holds instance ``i % num_instances``, episodes last ``eval.episode_steps``, resets
+    default to the last curriculum stage, and the explicit representation runs the close-and-lift
+    test once the pre-grasp is reached.
+    """
+
+    def __init__(self, config: Config, instances: list[Instance], num_envs: int, scene_fn=None, mode="train"):
+        if mode not in ("train", "eval"):
+            raise FcgError(f"env mode '{mode}': use 'train' or 'eval'")
         if scene_fn is None:
             from fcg.robot.scene import build_scene as scene_fn
+        self.mode = mode
+        self.episode_steps = config.eval.episode_steps if mode == "eval" else config.env.episode_steps
         self.cfg = config
         self.num_envs = int(num_envs)
         self.representation = config.env.representation
@@ -186,6 +198,8 @@ class Env:
         self._index_model(self.mj_model)
         self._instance_arrays(instances)
         self._stage_arrays(config)
+        if mode == "eval":
+            self.initial_stage = self.num_stages - 1
         self.j_max = 0.15 * self._max_jacobian_det(self.mj_model)
         self.hold_d_max = self._hold_d_max(self.mj_model)
         self.obs_size = O.obs_size(self.representation, len(CATEGORIES))
@@ -519,9 +533,13 @@ class Env:
         random_q = jnp.where(ok[first], cand[first], neutral)
         return jnp.where(placement == 2, random_q, neutral)
 
-    def _reset_one(self, rng, stage):
+    def _reset_one(self, rng, stage, slot_instance):
+        """A fresh episode; its instance is drawn at random (train) or ``slot_instance`` (eval)."""
         k_inst, k_mass, k_arm, k_obj, k_obs, k_next = jax.random.split(rng, 6)
-        inst = jax.random.randint(k_inst, (), 0, self.num_instances)
+        if self.mode == "eval":
+            inst = slot_instance
+        else:
+            inst = jax.random.randint(k_inst, (), 0, self.num_instances)
         cat = self.category_of[inst]
         clip = self.cfg.env.mass.clip_sigma
         mass = self.mass_mean[cat] + self.mass_std[cat] * jnp.clip(jax.random.normal(k_mass), -clip, clip)
@@ -551,6 +569,7 @@ class Env:
             "finger_target": ctrl[self.hand_act],
             "truncated": jnp.zeros((), bool),
             "init_side": side,  # 0 upright, 1 on its left side, 2 on its right side
+            **self._grasp_test_info(),
         }
         q = self._quantities(model, d, info)
         info["prev"] = self._prev(q)
@@ -565,13 +584,15 @@ class Env:
         stage = self.initial_stage if stage is None else stage
         stages = jnp.broadcast_to(jnp.asarray(stage, jnp.int32), (self.num_envs,))
         keys = jax.random.split(rng, self.num_envs)
-        d, obs, privileged, info = jax.vmap(self._reset_one)(keys, stages)
+        slots = jnp.arange(self.num_envs, dtype=jnp.int32) % self.num_instances
+        d, obs, privileged, info = jax.vmap(self._reset_one)(keys, stages, slots)
         info["final_obs"] = obs
         info["final_privileged_obs"] = privileged
         info["final_instance_id"] = info["instance_id"]
         zeros = jnp.zeros(self.num_envs)
         metrics = {f"reward/{t}": zeros for t in self.terms}
         names = ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda", "lift_clearance")
+        names += ("pregrasp",) if self.mode == "eval" else ()
         for name in names + ("dist/pos", "dist/rot", "dist/joints"):
             metrics[name] = zeros
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
@@ -605,6 +626,7 @@ class Env:
         dt = self.cfg.env.control_dt
         model = self._model_of(info["instance_id"], info["mass"])
         action = jnp.clip(action, -1.0, 1.0)
+        action, info = self._grasp_test_action(d, info, action)
         hand_pos, hand_quat = self._hand_pose(d)
         target_pos = hand_pos + action[:3] * r.v_hand_linear * dt
         target_quat = quat_normalize(quat_mul(euler_to_quat(action[3:6] * r.v_hand_angular * dt), hand_quat))
@@ -621,6 +643,7 @@ class Env:
         info = {**info, "finger_target": fingers, "step": info["step"] + 1}
         q = self._quantities(model, d, info)
         total, contributions, success = self._rewards(info["prev"], q, info)
+        success, finished, testing, outcome_metrics, test_info = self._outcome(success, q, info)
         bad = ~(
             jnp.all(jnp.isfinite(d.qpos))
             & jnp.all(jnp.isfinite(d.qvel))
@@ -629,11 +652,12 @@ class Env:
         fell = (q["obj_pos"][2] < self.table_height + self.cfg.env.fall_height) | self._off_table(
             q["obj_pos"]
         )
-        timeout = info["step"] >= self.cfg.env.episode_steps
+        timeout = (info["step"] >= self.episode_steps) & ~testing
         success = success & ~bad
+        finished = finished & ~bad
         fell = fell & ~bad
-        done = success | fell | timeout | bad
-        truncated = timeout & ~(success | fell | bad)
+        done = finished | fell | timeout | bad
+        truncated = timeout & ~(finished | fell | bad)
         k_obs, k_reset, k_next = jax.random.split(info["rng"], 3)
         obs, privileged = self._observe(k_obs, q, d, info)
         safe = lambda x: jnp.where(bad, 0.0, x)  # noqa: E731 (no NaN leaks into the learner)
@@ -647,10 +671,11 @@ class Env:
             **{"lambda": safe(R.lam(q["dpos"], q["dhr"], self.cfg.robot.hand_length, r.hr_prox))},
             **{"dist/pos": safe(q["dpos"]), "dist/rot": safe(q["dhr"]), "dist/joints": safe(q["dhj"])},
             lift_clearance=safe(q["clearance"]),
+            **{k: (v & ~bad).astype(jnp.float32) for k, v in outcome_metrics.items()},
         )
-        info = {**info, "prev": self._prev(q), "rng": k_next, "truncated": truncated}
+        info = {**info, **test_info, "prev": self._prev(q), "rng": k_next, "truncated": truncated}
         # auto-reset: a fresh draw for done envs (the step's own obs is kept as final_obs)
-        d_new, obs_new, priv_new, info_new = self._reset_one(k_reset, info["stage"])
+        d_new, obs_new, priv_new, info_new = self._reset_one(k_reset, info["stage"], info["instance_id"])
         pick = lambda new, old: jnp.where(done, new, old)  # noqa: E731
         d_out = jax.tree_util.tree_map(pick, d_new, d)
         info_out = jax.tree_util.tree_map(pick, info_new, {k: info[k] for k in info_new})
@@ -665,6 +690,109 @@ class Env:
         info = {k: v for k, v in state.info.items() if not k.startswith("final_")}
         d, obs, privileged, reward, done, metrics, info = jax.vmap(self._step_one)(state.data, info, action)
         return State(d, obs, privileged, reward, done, metrics, info)
+
+    # ---------------------------------------------------------------- evaluation mode
+
+    def _runs_grasp_test(self) -> bool:
+        return self.mode == "eval" and self.representation == "explicit"
+
+    def _grasp_test_info(self) -> dict:
+        """Per-env state of the close-and-lift test (explicit eval only): phase 0 policy, 1 closing,
+        2 lifting; steps into the phase; hand pose and finger targets at the pre-grasp."""
+        if not self._runs_grasp_test():
+            return {}
+        return {
+            "test_phase": jnp.zeros((), jnp.int32),
+            "test_count": jnp.zeros((), jnp.int32),
+            "hold_pos": jnp.zeros(3),
+            "hold_quat": jnp.array([1.0, 0.0, 0.0, 0.0]),
+            "hold_fingers": jnp.zeros(5),
+        }
+
+    def _grasp_test_action(self, d, info, action):
+        """During the test the policy's action is replaced: the hand holds its pre-grasp pose
+        (closing) or rises straight up by eval.lift_height (lifting) through the IK, and the finger
+        targets ramp to their closed limit over eval.close_steps."""
+        if not self._runs_grasp_test():
+            return action, info
+        e, r, dt = self.cfg.eval, self.cfg.reward, self.cfg.env.control_dt
+        phase, count = info["test_phase"], info["test_count"]
+        hand_pos, hand_quat = self._hand_pose(d)
+        goal = jnp.where(
+            phase == 2, lift_goal(info["hold_pos"], count, e.lift_steps, e.lift_height), info["hold_pos"]
+        )
+        pose = pose_action(
+            hand_pos, hand_quat, goal, info["hold_quat"], r.v_hand_linear * dt, r.v_hand_angular * dt
+        )
+        scripted = jnp.concatenate([pose, jnp.zeros(5)])
+        closed = jnp.asarray(self.hand_ctrl_range[:, 1])
+        ramp = closing_fingers(info["hold_fingers"], closed, count, e.close_steps)
+        fingers = jnp.where(phase == 1, ramp, info["finger_target"])
+        return jnp.where(phase > 0, scripted, action), {**info, "finger_target": fingers}
+
+    def _outcome(self, reached, q, info):
+        """``(success, finished, testing, metrics, info updates)`` of one env's step, given the
+        r_T condition ``reached``. Train: success = finished = r_T. Eval, constraint: the same, and
+        ``pregrasp`` = the constraint met (lifted or not). Eval, explicit: r_T is the pre-grasp; it
+        starts the close-and-lift test, and the attempt finishes when the lift does, successful
+        iff :func:`fcg.env.scripted.grasp_held`; the step limit does not cut a running test."""
+        no = jnp.zeros((), bool)
+        if self.mode == "train":
+            return reached, reached, no, {}, {}
+        r = self.cfg.reward
+        if not self._runs_grasp_test():
+            met = R.r_T_constraint(q["dpos"], q["dhr"], q["clearance"], False, r.threshold_position,
+                                   r.threshold_rotation, r.lift_offset) > 0  # fmt: skip
+            return reached, reached, no, {"pregrasp": met}, {}
+        e = self.cfg.eval
+        phase, count = info["test_phase"], info["test_count"]
+        pregrasp = reached & (phase == 0)
+        closed = (phase == 1) & (count + 1 >= e.close_steps)
+        lifted = (phase == 2) & (count + 1 >= e.lift_steps)
+        held = grasp_held(q["dpos"], q["dhr"], q["clearance"], e.lift_height, e.lift_fraction,
+                          e.hold_position_tolerance, e.hold_rotation_tolerance)  # fmt: skip
+        updates = {
+            "test_phase": jnp.where(pregrasp, 1, jnp.where(closed, 2, phase)),
+            "test_count": jnp.where(pregrasp | closed, 0, count + 1),
+            "hold_pos": jnp.where(pregrasp, q["hand_pos"], info["hold_pos"]),
+            "hold_quat": jnp.where(pregrasp, q["hand_quat"], info["hold_quat"]),
+            "hold_fingers": jnp.where(pregrasp, info["finger_target"], info["hold_fingers"]),
+        }
+        return lifted & held, lifted, pregrasp | (phase > 0), {"pregrasp": pregrasp}, updates
+
+    def trace_frame(self, state: State, count: int) -> dict[str, jnp.ndarray]:
+        """What a recorded step of the first ``count`` slots needs (world frame, ``[count, ...]``):
+        every body's pose, qpos, the target grasp (hand pose, or index tip + hand orientation, and
+        the target joints), the 10 SDF query points with their distances, the 6 hold points."""
+        d = jax.tree_util.tree_map(lambda x: x[:count], state.data)
+        inst = state.info["instance_id"][:count]
+        obj_pos, obj_quat = d.xpos[:, self.object_body], d.xquat[:, self.object_body]
+        target = self.targets[inst]
+        target_pos, target_quat = pose_from_frame(obj_pos, obj_quat, target[:, :3], target[:, 3:7])
+        tips, mids = d.site_xpos[:, self.tip_sites], d.site_xpos[:, self.mid_sites]
+        points = jnp.concatenate([tips, mids], axis=1)
+        local = point_to_frame(obj_pos[:, None], obj_quat[:, None], points)
+        thumb, middle = FINGERS.index("thumb"), FINGERS.index("middle")
+        return {
+            "xpos": d.xpos,
+            "xquat": d.xquat,
+            "qpos": d.qpos,
+            "target_pos": target_pos,
+            "target_quat": target_quat,
+            "target_joints": target[:, 7:12] if self.representation == "explicit" else jnp.zeros((count, 0)),
+            "sdf_points": points,
+            "sdf_distances": jax.vmap(lambda i, p: sdf_query(self.sdf, i, p))(inst, local),
+            "hold_points": R.hold_points(tips[:, thumb], tips[:, middle], mids[:, middle]),
+            "stage": state.info["stage"][:count],
+        }
+
+    def recording_model(self, instance: int, scene_fn=None) -> mujoco.MjModel:
+        """The MuJoCo model of one instance's scene (its own object hulls), for recordings."""
+        if scene_fn is None:
+            from fcg.robot.scene import build_scene as scene_fn
+        spec = scene_fn(self.instances[instance].hulls, self.cfg.robot)
+        _apply_physics_options(spec, self.cfg)
+        return spec.compile()
 
     # ---------------------------------------------------------------- curriculum helpers
 

@@ -11,8 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from fcg.config import Config
+from fcg.dataset_tools.paths import dataset_root
 from fcg.errors import RunError
 from fcg.evaluate.protocol import run_attempts
+from fcg.evaluate.rollouts import dataset_hash, write_rollouts
 from fcg.evaluate.table import split_results, write_results
 from fcg.runs.registry import Registry, Run
 from fcg.train import ppo
@@ -38,7 +40,7 @@ def resolve_target(target: str, root: str | Path) -> tuple[Run, Path]:
 def eval_env(config: Config, split: str):
     """The eval-mode env of one split, with a whole number of slots per instance."""
     cfg = config.model_copy(deep=True)
-    cfg.env.split = split
+    cfg.env.split = cfg.eval.split = split  # the toy env reads env.split, the MJX env eval.split
     env = make_env(cfg, "eval")
     if env.num_envs % env.num_instances:
         per = max(1, round(env.num_envs / env.num_instances))
@@ -96,7 +98,13 @@ def evaluate_run(
             stage,
             env.episode_steps,
             progress=None if progress is None else (lambda b, n, name=name: progress(name, b, n)),
+            record=config.eval.record_rollouts if hasattr(env, "recording_model") else 0,
         )
+        if outcome.trace is not None:
+            meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed,
+                    "dataset_hash": dataset_hash(dataset_root(config.dataset))}  # fmt: skip
+            paths = write_rollouts(env, outcome.trace, run.rollouts, name, meta)
+            results.setdefault("rollouts", []).extend(str(p.relative_to(run.path)) for p in paths)
         n, s = outcome.counts(env.num_instances)
         categories, cat_index = instance_categories(env)
         results["splits"][name] = split_results(

@@ -38,6 +38,7 @@ class Attempts:
     success: np.ndarray
     pregrasp: np.ndarray
     steps: np.ndarray
+    trace: dict[str, np.ndarray] | None = None  # first batch, first slots: see make_batch_runner
 
     def counts(self, num_instances: int) -> tuple[np.ndarray, np.ndarray]:
         """(attempts, successes) per instance."""
@@ -46,9 +47,17 @@ class Attempts:
         return n, s.round().astype(int)
 
 
-def make_batch_runner(env, act: Callable[[jax.Array, jax.Array], jax.Array], stage: int, steps: int):
-    """A jitted ``rng -> (instance, success, pregrasp, steps)`` that plays one attempt per slot;
-    ``act(obs, key)`` gives the actions (the key is for baselines that act at random)."""
+def make_batch_runner(
+    env, act: Callable[[jax.Array, jax.Array], jax.Array], stage: int, steps: int, record: int = 0
+):
+    """A jitted ``rng -> (instance, success, pregrasp, steps, trace)`` that plays one attempt per
+    slot; ``act(obs, key)`` gives the actions (the key is for baselines that act at random).
+
+    ``record > 0`` (envs with ``trace_frame``) also returns the per-step ``trace`` of the first
+    ``record`` slots, each array ``[steps, record, ...]``: ``env.trace_frame(state, record)`` of the
+    state the action was taken in, the ``action``, and the ``reward``, ``success`` and ``done`` it
+    earned (after ``done`` a slot has been reset: cut each slot at its ``steps``). Else ``None``.
+    """
 
     def run(rng):
         k_reset, k_act = jax.random.split(rng)
@@ -59,18 +68,26 @@ def make_batch_runner(env, act: Callable[[jax.Array, jax.Array], jax.Array], sta
 
         def body(carry, key):
             state, finished, success, pregrasp, used = carry
-            state = env.step(state, act(state.obs, key))
+            action = act(state.obs, key)
+            frame = env.trace_frame(state, record) if record else None
+            state = env.step(state, action)
             ends_now = state.done & ~finished
             success = jnp.where(ends_now, state.metrics["success"] > 0.5, success)
             reached = state.metrics.get("pregrasp", state.metrics["success"]) > 0.5
             pregrasp = pregrasp | (reached & ~finished)
             used = jnp.where(finished, used, used + 1)
-            return (state, finished | state.done, success, pregrasp, used), None
+            if record:
+                outcome = {
+                    "success": state.metrics["success"], "done": state.done,
+                    "truncated": state.info["truncated"], "reward": state.reward,
+                }  # fmt: skip
+                frame = {**frame, "action": action[:record], **{k: v[:record] for k, v in outcome.items()}}
+            return (state, finished | state.done, success, pregrasp, used), frame
 
-        (state, finished, success, pregrasp, used), _ = jax.lax.scan(
+        (state, finished, success, pregrasp, used), trace = jax.lax.scan(
             body, init, jax.random.split(k_act, steps)
         )
-        return instance, success & finished, pregrasp, used
+        return instance, success & finished, pregrasp, used, trace
 
     return jax.jit(run)
 
@@ -83,17 +100,23 @@ def run_attempts(
     stage: int,
     steps: int,
     progress: Callable[[int, int], None] | None = None,
+    record: int = 0,
 ) -> Attempts:
-    """``attempts`` attempts for every instance of ``env`` (batches of ``env.num_envs`` slots)."""
+    """``attempts`` attempts for every instance of ``env`` (batches of ``env.num_envs`` slots);
+    ``record`` slots of the first batch are traced (:func:`make_batch_runner`, ``Attempts.trace``)."""
     num_instances = env.num_instances
     if env.num_envs % num_instances:
         raise FcgError(f"eval env has {env.num_envs} slots, not a multiple of its {num_instances} instances")
     per_batch = env.num_envs // num_instances
     batches = math.ceil(attempts / per_batch)
-    runner = make_batch_runner(env, act, stage, steps)
-    parts = []
+    record = min(record, env.num_envs) if hasattr(env, "trace_frame") else 0
+    runner = make_batch_runner(env, act, stage, steps, record)
+    parts, trace = [], None
     for b in range(batches):
-        instance, success, pregrasp, used = jax.device_get(runner(jax.random.fold_in(rng, b)))
+        instance, success, pregrasp, used, batch_trace = jax.device_get(runner(jax.random.fold_in(rng, b)))
+        if b == 0 and record:
+            trace = {k: np.asarray(v) for k, v in batch_trace.items()}
+            trace["instance"], trace["steps"] = np.asarray(instance)[:record], np.asarray(used)[:record]
         expected = np.arange(env.num_envs) % num_instances
         if not np.array_equal(np.asarray(instance), expected):
             raise FcgError(
@@ -104,4 +127,6 @@ def run_attempts(
         if progress is not None:
             progress(b + 1, batches)
     instance, success, pregrasp, used = (np.concatenate([p[i] for p in parts]) for i in range(4))
-    return Attempts(instance.astype(int), success.astype(bool), pregrasp.astype(bool), used.astype(int))
+    return Attempts(
+        instance.astype(int), success.astype(bool), pregrasp.astype(bool), used.astype(int), trace
+    )

@@ -1,0 +1,122 @@
+"""Scripted hand motions as pure JAX functions: the evaluation's close-and-lift test (explicit
+representation, docs/env.md "Evaluation mode") and a reference controller that drives the hand
+to an instance's target grasp (tests, baselines).
+
+Both speak the env's action: 11 numbers in [-1, 1], hand position and Euler displacements scaled
+by the velocity limits times the control period, then 5 finger displacements.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from fcg.env.math import pose_from_frame, quat_conj, quat_distance, quat_mul, quat_rotate, quat_to_rotvec
+
+# Actuated finger DoF that close for the grasp test: every flexion joint. The thumb opposition
+# (column 0, fcg.robot.hand.ACTUATED) only swings the thumb around the palm: it keeps the value the
+# policy set, or the thumb would sweep away from the object it is meant to press against.
+CLOSING_FINGERS = (False, True, True, True, True)
+
+
+def pose_action(hand_pos, hand_quat, goal_pos, goal_quat, linear_step: float, angular_step: float, gain=1.0):
+    """Position and rotation channels ``[..., 6]`` that move the hand towards the goal pose.
+
+    ``linear_step`` / ``angular_step`` are the largest displacement one action unit gives
+    (``v_max * dt``). The rotation error goes out as a rotation vector: for the small per-step
+    angles the env's Euler channels equal it to first order, and the loop closes the rest.
+    """
+    a_pos = (goal_pos - hand_pos) / linear_step
+    a_rot = quat_to_rotvec(quat_mul(goal_quat, quat_conj(hand_quat))) / angular_step
+    return jnp.clip(gain * jnp.concatenate([a_pos, a_rot], axis=-1), -1.0, 1.0)
+
+
+def closing_fingers(start, closed, count, close_steps: int):
+    """Finger targets ``count + 1`` steps into the closing: a linear ramp from the pre-grasp
+    targets ``start`` to the ``closed`` limit, reached at ``close_steps``; opposition stays."""
+    frac = jnp.clip((count + 1) / close_steps, 0.0, 1.0)
+    mask = jnp.asarray(CLOSING_FINGERS)
+    return jnp.where(mask, start + frac * (closed - start), start)
+
+
+def lift_goal(hold_pos, count, lift_steps: int, lift_height: float):
+    """Hand position goal ``count + 1`` steps into the lift: straight up from the pre-grasp hand
+    position, ``lift_height`` reached at ``lift_steps``."""
+    frac = jnp.clip((count + 1) / lift_steps, 0.0, 1.0)
+    return hold_pos + jnp.stack([jnp.zeros_like(frac), jnp.zeros_like(frac), lift_height * frac], axis=-1)
+
+
+def grasp_held(
+    dpos, dhr, clearance, lift_height: float, lift_fraction: float, pos_tol: float, rot_tol: float
+):
+    """Success of the close-and-lift test: the object's lowest point is at least
+    ``lift_fraction * lift_height`` above the table (it rose with the hand, not left behind) and
+    the hand pose in the object frame is still within ``pos_tol`` / ``rot_tol`` of the target grasp
+    (the object neither slipped nor turned in the hand, so the functional part, e.g. the trigger
+    under the index finger, is where the grasp put it)."""
+    return (clearance >= lift_fraction * lift_height) & (dpos < pos_tol) & (dhr < rot_tol)
+
+
+APPROACH_DISTANCE = 0.08  # m: the hand lines up this far behind the grasp, palm facing the object
+CORRIDOR = 0.01  # m: off the approach line by less than this (and turned right), the hand moves in
+AT_GRASP = 0.006  # m: this close to the grasp position the fingers close to the target joints
+LIFT_SPEED = 0.3  # share of the hand's speed limit used for lifting
+# Squeeze before lifting: thumb flexion, middle and ring+little close this much beyond the target
+# (opposition and index stay: the index tip is the constraint representation's target point).
+SQUEEZE = jnp.array([0.0, 0.3, 0.0, 0.3, 0.3])
+
+
+def approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, rot_tol: float):
+    """``(goal position, at_grasp)`` of the approach: the hand first lines up ``APPROACH_DISTANCE``
+    behind the grasp along the palm normal (hand +z, docs/robot.md) with the grasp's orientation,
+    then moves in along that line; ``at_grasp`` once within ``AT_GRASP`` of the grasp position.
+    A straight line from anywhere would sweep the fingers through the object."""
+    back = quat_rotate(grasp_quat, jnp.array([0.0, 0.0, -1.0]))
+    rel = hand_pos - grasp_pos
+    along = jnp.sum(rel * back, axis=-1, keepdims=True)
+    off_line = jnp.linalg.norm(rel - along * back, axis=-1, keepdims=True)
+    turned = quat_distance(hand_quat, grasp_quat)[..., None] < rot_tol
+    on_line = (off_line < CORRIDOR) & (along > -CORRIDOR) & turned
+    goal = jnp.where(on_line, grasp_pos, grasp_pos + APPROACH_DISTANCE * back)
+    at_grasp = on_line[..., 0] & (jnp.linalg.norm(rel, axis=-1) < AT_GRASP)
+    return goal, at_grasp
+
+
+def grasp_approach_action(env, state, lift: bool = False, gain: float = 0.5):
+    """The reference controller: approach each env's explicit target grasp (:func:`approach_goal`),
+    close the fingers to the target joints there, and with ``lift`` then squeeze (flexion to the
+    closed limit) and raise the hand. It uses the instance's explicit grasp in either
+    representation: the constraint target (index tip + hand orientation) is that grasp's.
+
+    ``env`` is a :class:`fcg.env.env.Env`, ``state`` its batched state; returns ``[num_envs, 11]``.
+    """
+    cfg = env.cfg
+    d = state.data
+    dt = cfg.env.control_dt
+    grasps = jnp.asarray(np.stack([i.grasp_explicit for i in env.instances]))[state.info["instance_id"]]
+    hand_pos = d.site_xpos[:, env.hand_site]
+    hand_quat = quat_mul(d.xquat[:, env.hand_body], jnp.asarray(env.mj_model.site_quat[env.hand_site]))
+    obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
+    grasp_pos, grasp_quat = pose_from_frame(obj_pos, obj_quat, grasps[:, :3], grasps[:, 3:7])
+    goal, at_grasp = approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, cfg.reward.threshold_rotation)
+    fingers = state.info["finger_target"]
+    open_fingers = jnp.asarray(env.hand_ctrl_range[:, 0])
+    finger_goal = jnp.where(at_grasp[:, None], grasps[:, 7:12], open_fingers)
+    pose = pose_action(
+        hand_pos,
+        hand_quat,
+        goal,
+        grasp_quat,
+        cfg.reward.v_hand_linear * dt,
+        cfg.reward.v_hand_angular * dt,
+        gain,
+    )
+    if lift:
+        target = grasps[:, 7:12]
+        closed = jnp.all(fingers >= target - 0.05, axis=-1)
+        holding = (at_grasp | (jnp.linalg.norm(hand_pos - grasp_pos, axis=-1) < 2 * AT_GRASP)) & closed
+        squeeze = jnp.minimum(target + SQUEEZE, jnp.asarray(env.hand_ctrl_range[:, 1]))
+        finger_goal = jnp.where(holding[:, None], squeeze, finger_goal)
+        pose = jnp.where(holding[:, None], pose.at[:, 2].set(LIFT_SPEED), pose)
+    a_f = jnp.clip(gain * (finger_goal - fingers) / (cfg.reward.v_finger * dt), -1.0, 1.0)
+    return jnp.concatenate([pose, a_f], axis=-1)

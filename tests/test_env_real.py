@@ -1,0 +1,144 @@
+"""Issue 5's "What it must show" on the real robot scene (UR5e + hand, fcg.robot.scene) over a
+baked dataset (a drill, a mug, a spray bottle; conftest's ``baked_smoke_config``), and the eval
+mode's contract. Each module fixture compiles one env's reset and step once (minutes on the
+loaded 2-core CPU): all slow."""
+
+import jax
+import numpy as np
+import pytest
+
+from fcg.env import make_env
+from fcg.env.scripted import grasp_approach_action
+
+pytestmark = pytest.mark.slow
+NUM_ENVS = 3  # one slot per instance in eval mode
+
+
+def _compiled(config, mode="train", **overrides):
+    cfg = config.model_copy(deep=True)
+    cfg.env.noise.enabled = False  # the controller reads the true state; noise only blurs the check
+    for dotted, value in overrides.items():
+        section, key = dotted.split("__")
+        setattr(getattr(cfg, section), key, value)
+    env = make_env(cfg, NUM_ENVS, mode=mode)
+    return env, jax.jit(env.reset), jax.jit(env.step)
+
+
+def _run(env, step, state, policy, steps):
+    """Step until every slot has ended one episode; per slot: first success, first pre-grasp, the
+    step it ended on (-1 if it did not), the instance it played, and the final state."""
+    ended = np.full(env.num_envs, -1)
+    success = np.zeros(env.num_envs, bool)
+    pregrasp = np.zeros(env.num_envs, bool)
+    played = np.asarray(state.info["instance_id"])
+    for t in range(steps):
+        state = step(state, policy(state))
+        assert not np.any(np.asarray(state.metrics["nan_reset"])), f"exploding state at step {t}"
+        done = np.asarray(state.done) & (ended < 0)
+        success |= done & (np.asarray(state.metrics["success"]) > 0)
+        pregrasp |= (ended < 0) & (np.asarray(state.metrics.get("pregrasp", state.metrics["success"])) > 0)
+        ended[done] = t
+        if np.all(ended >= 0):
+            break
+    return success, pregrasp, ended, played, state
+
+
+@pytest.fixture(scope="module")
+def explicit(baked_smoke_config):
+    return _compiled(baked_smoke_config)
+
+
+def test_scripted_controller_reaches_explicit_grasp_of_stage_1(explicit):
+    env, reset, step = explicit
+    state = reset(jax.random.PRNGKey(0), 0)
+    success, _, ended, played, state = _run(env, step, state, lambda s: grasp_approach_action(env, s), 200)
+    assert success.all(), f"no r_T for instances {played[~success]} (ended at {ended})"
+    # the episode ended on r_T: the slot was reset (step counter restarted) and paid r_T's scale
+    assert np.all(ended < 199)
+
+
+def test_random_policy_does_not_reach_it_in_200_steps(explicit):
+    env, reset, step = explicit
+    state = reset(jax.random.PRNGKey(1), 0)
+    keys = iter(jax.random.split(jax.random.PRNGKey(2), 200))
+    random = lambda s: jax.random.uniform(next(keys), (env.num_envs, 11), minval=-1.0, maxval=1.0)  # noqa: E731
+    hits = 0.0
+    for _ in range(200):
+        state = step(state, random(state))
+        hits += float(state.metrics["success"].sum())
+    assert hits == 0.0
+
+
+def test_1000_resets_cover_every_instance_and_the_20_40_40_split(explicit):
+    env, reset, _ = explicit
+    last = env.num_stages - 1
+    ids, sides = [], []
+    for k in range(-(-1000 // env.num_envs)):
+        state = reset(jax.random.PRNGKey(100 + k), last)
+        ids.append(np.asarray(state.info["instance_id"]))
+        sides.append(np.asarray(state.info["init_side"]))
+        # every env reports its own object: category observed = category of the instance it holds
+        cats = np.asarray(env.category_of)[ids[-1]]
+        assert np.array_equal(np.asarray(state.info["category"]), cats)
+        assert np.array_equal(np.asarray(state.obs[:, 42:45]).argmax(-1), cats)
+    ids, sides = np.concatenate(ids), np.concatenate(sides)
+    assert len(ids) >= 1000 and set(ids.tolist()) == set(range(env.num_instances))
+    for side, p in enumerate((0.2, 0.4, 0.4)):
+        sigma = np.sqrt(p * (1 - p) / len(sides))
+        assert abs(np.mean(sides == side) - p) < 4 * sigma, (side, np.mean(sides == side))
+
+
+@pytest.fixture(scope="module")
+def explicit_eval(baked_smoke_config):
+    return _compiled(baked_smoke_config, "eval")
+
+
+def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
+    env, reset, step = explicit_eval
+    cfg = env.cfg
+    state = reset(jax.random.PRNGKey(3), 0)  # stage 1 placement: the scripted approach is reliable there
+    slots = np.arange(env.num_envs) % env.num_instances
+    assert np.array_equal(np.asarray(state.info["instance_id"]), slots)
+    success, pregrasp, ended, played, state = _run(
+        env, step, state, lambda s: grasp_approach_action(env, s), 250
+    )
+    assert pregrasp.all(), f"no pre-grasp for instances {played[~pregrasp]}"
+    # the test took close_steps + lift_steps after the pre-grasp; the object rose with the hand
+    assert np.all(ended >= cfg.eval.close_steps + cfg.eval.lift_steps)
+    assert success.sum() >= 2, f"close-and-lift held {success.sum()} of 3 grasps"
+    # after the auto-reset every slot holds its instance again
+    assert np.array_equal(np.asarray(state.info["instance_id"]), slots)
+
+
+def test_eval_mode_random_policy_has_no_pregrasp(explicit_eval):
+    env, reset, step = explicit_eval
+    state = reset(jax.random.PRNGKey(4))  # last stage: the paper's placements
+    keys = iter(jax.random.split(jax.random.PRNGKey(5), 200))
+    success, pregrasp, *_ = _run(
+        env,
+        step,
+        state,
+        lambda s: jax.random.uniform(next(keys), (env.num_envs, 11), minval=-1, maxval=1),
+        200,
+    )
+    assert not pregrasp.any() and not success.any()
+
+
+@pytest.fixture(scope="module")
+def constraint(baked_smoke_config):
+    cfg = baked_smoke_config.model_copy(deep=True)
+    from fcg.config import load_config
+
+    stages = load_config("paper-constraint").curriculum.stages
+    cfg.env.representation, cfg.curriculum.stages = "constraint", stages
+    return _compiled(cfg)
+
+
+def test_scripted_controller_meets_the_constraint_and_lifts(constraint):
+    env, reset, step = constraint
+    lift_stage = next(i for i, s in enumerate(env.cfg.curriculum.stages) if s.lift_required)
+    state = reset(jax.random.PRNGKey(6), lift_stage)
+    success, pregrasp, ended, played, state = _run(
+        env, step, state, lambda s: grasp_approach_action(env, s, lift=True), 250
+    )
+    assert success.all(), f"no lifted r_T for instances {played[~success]} (ended at {ended})"
