@@ -4,13 +4,14 @@ mode's contract. Each module fixture compiles one env's reset and step once (min
 loaded 2-core CPU): all slow."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from fcg.env import make_env
 from fcg.env.scripted import grasp_approach_action
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]  # compiles take 5-15 min under load
 NUM_ENVS = 3  # one slot per instance in eval mode
 
 
@@ -94,20 +95,43 @@ def explicit_eval(baked_smoke_config):
 
 
 def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
+    """Slot i holds instance i % n; the pre-grasp starts the env's test, which ignores the policy
+    (random actions from then on), closes and lifts for exactly close_steps + lift_steps, raises
+    the hand by ~lift_height and scores the attempt by grasp_held of its last step."""
     env, reset, step = explicit_eval
-    cfg = env.cfg
+    e = env.cfg.eval
+    n = env.num_envs
     state = reset(jax.random.PRNGKey(3), 0)  # stage 1 placement: the scripted approach is reliable there
-    slots = np.arange(env.num_envs) % env.num_instances
+    slots = np.arange(n) % env.num_instances
     assert np.array_equal(np.asarray(state.info["instance_id"]), slots)
-    success, pregrasp, ended, played, state = _run(
-        env, step, state, lambda s: grasp_approach_action(env, s), 250
-    )
-    assert pregrasp.all(), f"no pre-grasp for instances {played[~pregrasp]}"
-    # the test took close_steps + lift_steps after the pre-grasp; the object rose with the hand
-    assert np.all(ended >= cfg.eval.close_steps + cfg.eval.lift_steps)
-    assert success.sum() >= 2, f"close-and-lift held {success.sum()} of 3 grasps"
-    # after the auto-reset every slot holds its instance again
-    assert np.array_equal(np.asarray(state.info["instance_id"]), slots)
+    started, ended = np.full(n, -1), np.full(n, -1)
+    hold_z, top_z = np.zeros(n), np.full(n, -np.inf)
+    keys = iter(jax.random.split(jax.random.PRNGKey(8), 400))
+    for t in range(400):
+        testing = (started >= 0) & (ended < 0)
+        noise = jax.random.uniform(next(keys), (n, 11), minval=-1.0, maxval=1.0)
+        state = step(state, jnp.where(testing[:, None], noise, grasp_approach_action(env, state)))
+        m = {k: np.asarray(v) for k, v in state.metrics.items()}
+        assert not m["nan_reset"].any()
+        hand_z = np.asarray(state.data.site_xpos[:, env.hand_site, 2])
+        new = (m["pregrasp"] > 0) & (started < 0)
+        started[new], hold_z[new] = t, hand_z[new]
+        done = np.asarray(state.done) & (ended < 0)
+        held = (m["lift_clearance"] >= e.lift_fraction * e.lift_height) & (
+            m["dist/pos"] < e.hold_position_tolerance
+        )
+        held &= m["dist/rot"] < e.hold_rotation_tolerance
+        assert np.array_equal(m["success"][done] > 0, held[done] & (started[done] >= 0))
+        rising = testing & ~done
+        top_z[rising] = np.maximum(top_z[rising], hand_z[rising])
+        ended[done] = t
+        if np.all(ended >= 0):
+            break
+    reached = started >= 0
+    assert reached.sum() >= 2, f"pre-grasp reached by {reached.sum()} of {n} slots"
+    assert np.all(ended[reached] - started[reached] == e.close_steps + e.lift_steps)
+    assert np.all(top_z[reached] - hold_z[reached] > 0.8 * e.lift_height), top_z - hold_z
+    assert np.array_equal(np.asarray(state.info["instance_id"]), slots)  # also after auto-resets
 
 
 def test_eval_mode_random_policy_has_no_pregrasp(explicit_eval):

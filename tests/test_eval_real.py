@@ -17,6 +17,7 @@ from fcg.train.checkpoint import save_checkpoint
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(2400)  # one compile of the scan: 5-15 min under load
 def test_eval_of_a_real_env_run_writes_results_and_rollouts(baked_smoke_config, tmp_path):
     config = baked_smoke_config.model_copy(deep=True)
     config.eval.num_envs, config.eval.attempts, config.eval.record_rollouts = 3, 2, 2
