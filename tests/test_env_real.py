@@ -146,23 +146,3 @@ def test_eval_mode_random_policy_has_no_pregrasp(explicit_eval):
         200,
     )
     assert not pregrasp.any() and not success.any()
-
-
-@pytest.fixture(scope="module")
-def constraint(baked_smoke_config):
-    cfg = baked_smoke_config.model_copy(deep=True)
-    from fcg.config import load_config
-
-    stages = load_config("paper-constraint").curriculum.stages
-    cfg.env.representation, cfg.curriculum.stages = "constraint", stages
-    return _compiled(cfg)
-
-
-def test_scripted_controller_meets_the_constraint_and_lifts(constraint):
-    env, reset, step = constraint
-    lift_stage = next(i for i, s in enumerate(env.cfg.curriculum.stages) if s.lift_required)
-    state = reset(jax.random.PRNGKey(6), lift_stage)
-    success, pregrasp, ended, played, state = _run(
-        env, step, state, lambda s: grasp_approach_action(env, s, lift=True), 250
-    )
-    assert success.all(), f"no lifted r_T for instances {played[~success]} (ended at {ended})"

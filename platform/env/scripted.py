@@ -60,10 +60,6 @@ def grasp_held(
 APPROACH_DISTANCE = 0.08  # m: the hand lines up this far behind the grasp, palm facing the object
 CORRIDOR = 0.01  # m: off the approach line by less than this (and turned right), the hand moves in
 AT_GRASP = 0.006  # m: this close to the grasp position the fingers close to the target joints
-LIFT_SPEED = 0.3  # share of the hand's speed limit used for lifting
-# Squeeze before lifting: thumb flexion, middle and ring+little close this much beyond the target
-# (opposition and index stay: the index tip is the constraint representation's target point).
-SQUEEZE = jnp.array([0.0, 0.3, 0.0, 0.3, 0.3])
 
 
 def approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, rot_tol: float):
@@ -82,11 +78,10 @@ def approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, rot_tol: float):
     return goal, at_grasp
 
 
-def grasp_approach_action(env, state, lift: bool = False, gain: float = 0.5):
+def grasp_approach_action(env, state, gain: float = 0.5):
     """The reference controller: approach each env's explicit target grasp (:func:`approach_goal`),
-    close the fingers to the target joints there, and with ``lift`` then squeeze (flexion to the
-    closed limit) and raise the hand. It uses the instance's explicit grasp in either
-    representation: the constraint target (index tip + hand orientation) is that grasp's.
+    and close the fingers to the target joints there. It uses the instance's explicit grasp in
+    either representation: the constraint target (index tip + hand orientation) is that grasp's.
 
     ``env`` is a :class:`fcg.env.env.Env`, ``state`` its batched state; returns ``[num_envs, 11]``.
     """
@@ -111,12 +106,5 @@ def grasp_approach_action(env, state, lift: bool = False, gain: float = 0.5):
         cfg.reward.v_hand_angular * dt,
         gain,
     )
-    if lift:
-        target = grasps[:, 7:12]
-        closed = jnp.all(fingers >= target - 0.05, axis=-1)
-        holding = (at_grasp | (jnp.linalg.norm(hand_pos - grasp_pos, axis=-1) < 2 * AT_GRASP)) & closed
-        squeeze = jnp.minimum(target + SQUEEZE, jnp.asarray(env.hand_ctrl_range[:, 1]))
-        finger_goal = jnp.where(holding[:, None], squeeze, finger_goal)
-        pose = jnp.where(holding[:, None], pose.at[:, 2].set(LIFT_SPEED), pose)
     a_f = jnp.clip(gain * (finger_goal - fingers) / (cfg.reward.v_finger * dt), -1.0, 1.0)
     return jnp.concatenate([pose, a_f], axis=-1)
