@@ -29,6 +29,7 @@ def test_make_env_eval_mode_uses_the_eval_split_and_step_limit(config):
     env = make_env(cfg, num_envs=6, mode="eval")
     assert env.mode == "eval" and env.episode_steps == cfg.eval.episode_steps == 300
     assert env.initial_stage == env.num_stages - 1
+    assert env.attempt_steps == 300 + cfg.eval.close_steps + cfg.eval.lift_steps  # the test may outlast it
     cfg.eval.split = "test"
     with pytest.raises(FcgError, match="no instances of split 'test'"):
         make_env(cfg, num_envs=6, mode="eval")

@@ -183,6 +183,10 @@ class Env:
             from fcg.robot.scene import build_scene as scene_fn
         self.mode = mode
         self.episode_steps = config.eval.episode_steps if mode == "eval" else config.env.episode_steps
+        # longest attempt: the step limit does not cut a close-and-lift test started on its last step
+        test_steps = config.eval.close_steps + config.eval.lift_steps
+        explicit_eval = mode == "eval" and config.env.representation == "explicit"
+        self.attempt_steps = self.episode_steps + (test_steps if explicit_eval else 0)
         self.cfg = config
         self.num_envs = int(num_envs)
         self.representation = config.env.representation

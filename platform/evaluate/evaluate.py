@@ -96,7 +96,7 @@ def evaluate_run(
             jax.random.fold_in(jax.random.PRNGKey(seed), i),
             attempts,
             stage,
-            env.episode_steps,
+            getattr(env, "attempt_steps", env.episode_steps),  # explicit MJX: the test may run past it
             progress=None if progress is None else (lambda b, n, name=name: progress(name, b, n)),
             record=config.eval.record_rollouts if hasattr(env, "recording_model") else 0,
         )
