@@ -42,7 +42,7 @@ def test_eval_of_a_real_env_run_writes_results_and_rollouts(baked_smoke_config, 
         assert rec.metadata["object_instance"] == f"{inst.category}/{inst.name}"
         assert rec.metadata["run_id"] == run.id and rec.metadata["dataset_hash"]
         (episode,) = rec.episodes
-        assert 1 <= len(episode.time) <= config.eval.episode_steps
+        assert 1 <= len(episode.time) <= env.attempt_steps
         # the object body moves under physics: its recorded pose is the env's, not a constant
         obj = episode.frames.index("object")
         assert (
