@@ -20,6 +20,7 @@ def _shared_jax_cache(tmp_path_factory):
     mp.undo()
 
 
+# The smallest bake that still runs the real pipeline: one instance per category (train split).
 FAST_BAKE = [
     "dataset.instances_per_category=1",
     "dataset.train_per_category=1",
