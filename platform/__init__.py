@@ -26,8 +26,14 @@ else:
     # 30,000x slower than without them: 85 s against 3 ms per call on the robot scene, measured
     # 13 Dec 2026 (docs/performance.md). The flag only concerns the CPU backend, and must be in
     # the environment before JAX starts its backend, hence here, at the package's first import.
+    # jaxlib 0.11 (the GPU machine) no longer knows the flag and aborts on unknown XLA flags,
+    # so it is set for jaxlib 0.10 only (the CPU pin, pyproject.toml).
     _CPU_FLAG = "--xla_cpu_use_fusion_emitters=false"
-    if "xla_cpu_use_fusion_emitters" not in _os.environ.get("XLA_FLAGS", ""):
+    try:
+        _jaxlib = version("jaxlib")
+    except PackageNotFoundError:
+        _jaxlib = ""
+    if _jaxlib.startswith("0.10.") and "xla_cpu_use_fusion_emitters" not in _os.environ.get("XLA_FLAGS", ""):
         _os.environ["XLA_FLAGS"] = f"{_os.environ.get('XLA_FLAGS', '')} {_CPU_FLAG}".strip()
 
     try:

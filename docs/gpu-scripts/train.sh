@@ -4,7 +4,7 @@
 # The run folder lives in .gpu-runs/<NAME> (carried in, copied to $OUT/runs on the way out, so the
 # next call can carry it again); the XLA cache goes to $OUT/jax-cache (carry it back to skip compiling).
 python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl &&
-  python3 -m pip install -q --no-index --no-deps --no-build-isolation --target /tmp/site . || exit 1
+  python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site . || exit 1
 export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 FCG_HOME=/tmp/fcgh COLUMNS=160
 PRESET=$1 NAME=$2 MINUTES=$3; shift 3
 R=$PWD; mkdir -p /tmp/runs /tmp/fcgh; cp -r $R/.gpu-runs/. /tmp/runs/ 2>/dev/null
