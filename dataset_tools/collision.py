@@ -7,7 +7,7 @@ object. CoACD's hulls are brought to that form:
 
 - more than K hulls: merge the pair whose joint hull adds the least volume, repeatedly;
 - fewer than K: split the largest hull by a plane through its centroid, normal to its longest axis;
-- each hull to V vertices: a farthest-point subset of its vertices (too many) or face centroids
+- each hull to V vertices: the subset of its vertices with the largest hull, chosen greedily (too many) or face centroids
   pushed slightly outward (too few), then a tiny deterministic jitter for general position,
   verified with scipy's ConvexHull after rounding to float32.
 """
@@ -94,15 +94,33 @@ def split_to(hulls: list[np.ndarray], count: int) -> list[np.ndarray]:
     return hulls
 
 
-def farthest_point_subset(points: np.ndarray, count: int) -> np.ndarray:
-    """``count`` points greedily farthest from those already chosen, starting at the one farthest
-    from the centroid: spreads the kept vertices over the hull (deterministic)."""
-    chosen = [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
-    distance = np.linalg.norm(points - points[chosen[0]], axis=1)
-    for _ in range(count - 1):
-        nxt = int(np.argmax(distance))
-        chosen.append(nxt)
-        distance = np.minimum(distance, np.linalg.norm(points - points[nxt], axis=1))
+def max_volume_subset(points: np.ndarray, count: int) -> np.ndarray:
+    """``count`` of ``points`` chosen greedily for the largest hull volume (deterministic).
+
+    Starts from a farthest pair, the point farthest from their line and the one farthest from that
+    plane; then adds, one at a time, the point whose addition grows the hull most. A point outside a
+    convex hull adds exactly the pyramids from it to the faces it sees (sum of area * height / 3),
+    so each step is one hull and a matrix product. Unlike a farthest-point spread, this keeps the
+    corners of large flat faces (a bottle's base ring), which carry resting contact.
+    """
+    points = np.asarray(points, float)
+    first = int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))
+    second = int(np.argmax(np.linalg.norm(points - points[first], axis=1)))
+    axis = points[second] - points[first]
+    axis /= np.linalg.norm(axis)
+    offset = points - points[first]
+    third = int(np.argmax(np.linalg.norm(offset - np.outer(offset @ axis, axis), axis=1)))
+    normal = np.cross(axis, points[third] - points[first])
+    fourth = int(np.argmax(np.abs(offset @ normal)))
+    chosen = [first, second, third, fourth]
+    while len(chosen) < count:
+        hull = ConvexHull(points[chosen])
+        tri = points[chosen][hull.simplices]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        height = points @ hull.equations[:, :3].T + hull.equations[:, 3]  # [n, F], > 0: face seen
+        gain = (np.clip(height, 0, None) * area).sum(axis=1) / 3
+        gain[chosen] = -1.0
+        chosen.append(int(np.argmax(gain)))
     return points[chosen]
 
 
@@ -136,7 +154,7 @@ def to_fixed_vertices(points: np.ndarray, count: int, seed: int = 0) -> np.ndarr
     rng = np.random.default_rng(seed)
     for _ in range(20):
         if len(points) > count:
-            points = farthest_point_subset(points, count)
+            points = max_volume_subset(points, count)
         elif len(points) < count:
             points = _augment(points, count, extent)
         jittered = (points + rng.uniform(-1, 1, points.shape) * JITTER * extent).astype(np.float32)

@@ -11,9 +11,9 @@ from fcg.config import CoacdConfig
 from fcg.dataset_tools.collision import (
     batchable_hulls,
     check_batchable,
-    farthest_point_subset,
     fidelity,
     general_position_margin,
+    max_volume_subset,
     merge_to,
     split_hull,
     to_fixed_vertices,
@@ -47,13 +47,36 @@ def test_cube_with_8_vertices_becomes_16_in_general_position():
     assert ConvexHull(points).volume == pytest.approx(0.04**3, rel=0.05)
 
 
-def test_dense_hull_reduced_by_farthest_points():
+def test_dense_hull_reduced_by_maximum_volume():
     sphere = trimesh.creation.icosphere(3, 0.05).vertices  # 642 extreme points
     points = to_fixed_vertices(sphere, 12)
     assert check_batchable(points[None], 1, 12) == []
-    subset = farthest_point_subset(sphere, 12)
+    subset = max_volume_subset(sphere, 12)
     pairwise = np.linalg.norm(subset[:, None] - subset[None], axis=-1) + np.eye(12)
     assert pairwise.min() > 0.03  # spread over the sphere, not clustered
+    # the regular icosahedron (0.5512 r^3) is the largest 12-vertex polytope in a sphere
+    assert ConvexHull(subset).volume > 0.95 * 0.5512 * 0.05**3
+
+
+def test_maximum_volume_keeps_the_corners_not_a_face_point():
+    cube = _cube([0, 0, 0])
+    with_face_points = np.vstack([cube, [[0, 0, 0.02], [0.02, 0.005, 0.0]]])
+    subset = max_volume_subset(with_face_points, 8)
+    assert sorted(map(tuple, np.round(subset, 6))) == sorted(map(tuple, np.round(cube, 6)))
+
+
+def test_a_bottle_hull_keeps_its_base():
+    """A bottle-like hull (flat base ring, dense rounded shoulder) keeps a base it can stand on."""
+    ring = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    base = np.stack([0.04 * np.cos(ring), 0.04 * np.sin(ring), np.zeros_like(ring)], 1)
+    dome = trimesh.creation.icosphere(3, 0.04).vertices
+    dome = dome[dome[:, 2] > 0] * [1, 1, 2.5] + [0, 0, 0.1]
+    side = np.vstack([base + [0, 0, 0.1 * t] for t in np.linspace(0.1, 1, 10)])
+    hull = to_fixed_vertices(np.vstack([base, side, dome]), 16)
+    lowest = hull[hull[:, 2] < hull[:, 2].min() + 0.002]
+    # a farthest-point spread keeps 4 base vertices spanning 0.64 of the disc
+    assert len(lowest) >= 6
+    assert ConvexHull(lowest[:, :2]).volume > 0.8 * np.pi * 0.04**2  # support polygon: area in 2D
 
 
 def test_merge_takes_the_cheapest_pair():
