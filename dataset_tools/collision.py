@@ -7,13 +7,15 @@ object. CoACD's hulls are brought to that form:
 
 - more than K hulls: merge the pair whose joint hull adds the least volume, repeatedly;
 - fewer than K: split the largest hull by a plane through its centroid, normal to its longest axis;
-- each hull to V vertices: the subset of its vertices with the largest hull, chosen greedily (too many) or face centroids
-  pushed slightly outward (too few), then a tiny deterministic jitter for general position,
-  verified with scipy's ConvexHull after rounding to float32.
+- each hull to V vertices: too many, the corners of its large flat faces (where it rests on a
+  table), then the vertices that grow the hull's volume most, greedily; too few, face centroids
+  pushed slightly outward; then a tiny deterministic jitter for general position, verified with
+  scipy's ConvexHull after rounding to float32.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import igl
@@ -26,6 +28,13 @@ from fcg.utils.atomic import atomic_open
 
 JITTER = 2e-4  # of the hull's extent: ~20 um on a 10 cm hull; far above float32 round-off
 PUSH_OUT = 2e-3  # of the hull's extent, for points added on a face
+FLAT_FACE_FRACTION = 0.02  # of the object hull's surface: a smaller flat face is no resting face
+FLAT_TOLERANCE = 1e-3  # of the hull's extent: corners this close to a face's plane belong to it
+FACE_CORNERS = 6  # corners kept per flat face at most: a hexagon keeps 83 % of a disc's area
+FACE_AREA_KEPT = 0.9  # fewer corners where they cover this much of the face (a rectangle: 4)
+# outward normals, object frame, of the faces the env's starts put on the table: upright (z up) and
+# on the left / right side (roll -90 / +90 deg about x: +y / -y down); their polygons come first
+START_FACES_DOWN = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
 MIN_MARGIN = 1e-5  # of the extent: every vertex at least this far off every face plane it is not on
 
 
@@ -94,34 +103,140 @@ def split_to(hulls: list[np.ndarray], count: int) -> list[np.ndarray]:
     return hulls
 
 
-def max_volume_subset(points: np.ndarray, count: int) -> np.ndarray:
-    """``count`` of ``points`` chosen greedily for the largest hull volume (deterministic).
+def _affine_distance(points: np.ndarray, chosen: list[int]) -> np.ndarray:
+    """[n] distance of each point from the affine span of ``points[chosen]``."""
+    offsets = points - points[chosen[0]]
+    if len(chosen) > 1:
+        _, singular, basis = np.linalg.svd(points[chosen[1:]] - points[chosen[0]], full_matrices=False)
+        basis = basis[singular > 1e-12 * max(float(singular[0]), 1e-300)]
+        offsets = offsets - (offsets @ basis.T) @ basis
+    return np.linalg.norm(offsets, axis=1)
 
-    Starts from a farthest pair, the point farthest from their line and the one farthest from that
-    plane; then adds, one at a time, the point whose addition grows the hull most. A point outside a
-    convex hull adds exactly the pyramids from it to the faces it sees (sum of area * height / 3),
-    so each step is one hull and a matrix product. Unlike a farthest-point spread, this keeps the
-    corners of large flat faces (a bottle's base ring), which carry resting contact.
+
+def _facet_measures(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
+    """Length of each hull edge (2-D) or area of each hull triangle (3-D)."""
+    corners = points[simplices]
+    if points.shape[1] == 2:
+        return np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1)
+    return 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+
+
+def max_volume_indices(points: np.ndarray, count: int, start: Sequence[int] = ()) -> list[int]:
+    """Indices of ``count`` of ``points`` (2-D or 3-D) chosen greedily for the largest hull (deterministic).
+
+    From ``start`` (default: the point farthest from the centroid), points farthest from the
+    affine span are added until the chosen ones span the space; then, one at a time, the point
+    whose addition grows the hull most. A point outside a convex hull adds exactly the pyramids
+    from it to the facets it sees (sum of facet measure * height / dimension), so each step is one
+    hull and a matrix product. Unlike a farthest-point spread, this keeps the hull's corners.
     """
     points = np.asarray(points, float)
-    first = int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))
-    second = int(np.argmax(np.linalg.norm(points - points[first], axis=1)))
-    axis = points[second] - points[first]
-    axis /= np.linalg.norm(axis)
-    offset = points - points[first]
-    third = int(np.argmax(np.linalg.norm(offset - np.outer(offset @ axis, axis), axis=1)))
-    normal = np.cross(axis, points[third] - points[first])
-    fourth = int(np.argmax(np.abs(offset @ normal)))
-    chosen = [first, second, third, fourth]
+    dims = points.shape[1]
+    chosen = list(start) or [int(np.argmax(np.linalg.norm(points - points.mean(0), axis=1)))]
+    tolerance = 1e-9 * float(np.ptp(points, axis=0).max())
+    while len(chosen) < count and (distance := _affine_distance(points, chosen)).max() > tolerance:
+        chosen.append(int(np.argmax(distance)))  # not yet spanning the space
     while len(chosen) < count:
         hull = ConvexHull(points[chosen])
-        tri = points[chosen][hull.simplices]
-        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-        height = points @ hull.equations[:, :3].T + hull.equations[:, 3]  # [n, F], > 0: face seen
-        gain = (np.clip(height, 0, None) * area).sum(axis=1) / 3
+        height = points @ hull.equations[:, :-1].T + hull.equations[:, -1]  # [n, F], > 0: facet seen
+        gain = (np.clip(height, 0, None) * _facet_measures(points[chosen], hull.simplices)).sum(axis=1) / dims
         gain[chosen] = -1.0
         chosen.append(int(np.argmax(gain)))
-    return points[chosen]
+    return chosen
+
+
+def flat_faces(points: np.ndarray, min_fraction: float = FLAT_FACE_FRACTION) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(plane [4]: outward normal, offset; vertex indices) of each flat face of the hull holding at
+    least ``min_fraction`` of its surface, largest first.
+
+    A face gathers the hull triangles whose corners lie within ``FLAT_TOLERANCE`` (of the extent)
+    of the plane of its largest triangle: qhull triangulates a flat base into many triangles.
+    """
+    hull = ConvexHull(points)
+    extent = float(np.ptp(points, axis=0).max())
+    area = _facet_measures(points, hull.simplices)
+    corners = points[hull.simplices]  # [F, 3, 3]
+    free = np.ones(len(area), bool)
+    faces = []
+    while free.any():
+        seed = int(np.argmax(np.where(free, area, -1.0)))
+        offsets = np.abs(corners @ hull.equations[seed, :3] + hull.equations[seed, 3]).max(axis=1)
+        same = free & (offsets < FLAT_TOLERANCE * extent)
+        same &= hull.equations[:, :3] @ hull.equations[seed, :3] > 0.99
+        free &= ~same
+        if area[same].sum() >= min_fraction * area.sum():
+            faces.append((float(area[same].sum()), hull.equations[seed], np.unique(hull.simplices[same])))
+    return [(plane, face) for _, plane, face in sorted(faces, key=lambda item: -item[0])]
+
+
+def _plane_coordinates(points: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """[n, 2] coordinates of ``points`` projected into ``plane`` (any fixed in-plane basis)."""
+    normal = plane[:3]
+    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
+    first = np.cross(normal, helper)
+    first /= np.linalg.norm(first)
+    return np.stack([points @ first, points @ np.cross(normal, first)], axis=1)
+
+
+def _polygon_contains(polygon: np.ndarray, point: np.ndarray) -> bool:
+    eq = ConvexHull(polygon).equations
+    return bool((eq[:, :2] @ point + eq[:, 2] < 0).all())
+
+
+def resting_planes(hulls: list[np.ndarray]) -> np.ndarray:
+    """[P, 4] planes the object can rest on: flat faces of the convex hull of all its hulls over
+    which its centre of mass (uniform density over the hulls) lies; those the env's starts put on
+    the table first (``START_FACES_DOWN``), then the others, each group largest first."""
+    solids = [trimesh.convex.convex_hull(np.asarray(h, float)) for h in hulls]
+    volumes = np.array([solid.volume for solid in solids])
+    centre = (np.array([solid.center_mass for solid in solids]) * volumes[:, None]).sum(0) / volumes.sum()
+    points = np.vstack([solid.vertices for solid in solids])
+    planes = [
+        plane for plane, face in flat_faces(points)
+        if _polygon_contains(_plane_coordinates(points[face], plane), _plane_coordinates(centre[None], plane)[0])
+    ]  # fmt: skip
+    planes = np.array(planes).reshape(-1, 4)
+    alignment = planes[:, :3] @ START_FACES_DOWN.T > 0.95  # [P, 3]
+    rank = np.where(alignment.any(axis=1), np.argmax(alignment, axis=1), len(START_FACES_DOWN))
+    return planes[np.argsort(rank, kind="stable")]
+
+
+def face_corners(points: np.ndarray, face: np.ndarray, plane: np.ndarray) -> list[int]:
+    """Indices of the corners of one flat face, in the order of a greedy largest polygon, up to
+    ``FACE_CORNERS`` and no more than needed to cover ``FACE_AREA_KEPT`` of the face."""
+    in_plane = _plane_coordinates(points[face], plane)
+    order = max_volume_indices(in_plane, min(FACE_CORNERS, len(face)))
+    full = ConvexHull(in_plane).volume  # an area in 2-D
+    for count in range(3, len(order) + 1):
+        if ConvexHull(in_plane[order[:count]]).volume >= FACE_AREA_KEPT * full:
+            return [int(face[k]) for k in order[:count]]
+    return [int(face[k]) for k in order]
+
+
+def hull_subset(points: np.ndarray, count: int, planes: np.ndarray) -> np.ndarray:
+    """``count`` hull vertices that keep where the object rests on a table, then the hull's volume.
+
+    Where the hull has a polygon on one of the object's resting ``planes`` (its base, the flat
+    side it lies on), that polygon's corners are taken, in turns over the planes (largest first),
+    a quadrilateral of each before any fifth corner, using all but 4 of the budget; the rest are
+    added for the largest volume.
+    """
+    points = np.asarray(points, float)
+    extent = float(np.ptp(points, axis=0).max())
+    corner_lists = []
+    for plane in planes:
+        on = np.flatnonzero(np.abs(points @ plane[:3] + plane[3]) < FLAT_TOLERANCE * extent)
+        if len(on) >= 3 and _affine_distance(_plane_coordinates(points[on], plane), [0, 1]).max() > 1e-3 * extent:
+            corner_lists.append(face_corners(points, on, plane))
+    seeds: list[int] = []
+    for turn in range(FACE_CORNERS - 3):
+        for corners in corner_lists:
+            # a face's first four corners come in one turn: a quadrilateral (a rectangle, 64 % of
+            # a disc) before the next face's, then one more corner each turn
+            for corner in corners[:4] if turn == 0 else corners[turn + 3 : turn + 4]:
+                if corner not in seeds and len(seeds) < count - 4:
+                    seeds.append(corner)
+    return points[max_volume_indices(points, count, seeds)]
 
 
 def _augment(points: np.ndarray, count: int, extent: float) -> np.ndarray:
@@ -146,15 +261,16 @@ def general_position_margin(points: np.ndarray) -> tuple[int, int, float]:
     return len(hull.vertices), len(hull.simplices), margin
 
 
-def to_fixed_vertices(points: np.ndarray, count: int, seed: int = 0) -> np.ndarray:
-    """Exactly ``count`` points, all extreme and in general position, spanning about the same hull."""
+def to_fixed_vertices(points: np.ndarray, count: int, seed: int = 0, planes: np.ndarray | None = None) -> np.ndarray:
+    """Exactly ``count`` points, all extreme and in general position, spanning about the same hull;
+    ``planes``: the object's resting planes (:func:`resting_planes`), whose polygons are kept."""
     points = np.asarray(points, float)
     points = points[ConvexHull(points).vertices]
     extent = float(np.ptp(points, axis=0).max())
     rng = np.random.default_rng(seed)
     for _ in range(20):
         if len(points) > count:
-            points = max_volume_subset(points, count)
+            points = hull_subset(points, count, np.zeros((0, 4)) if planes is None else planes)
         elif len(points) < count:
             points = _augment(points, count, extent)
         jittered = (points + rng.uniform(-1, 1, points.shape) * JITTER * extent).astype(np.float32)
@@ -173,10 +289,11 @@ def batchable_hulls(
     hulls = [h for h in hulls if len(h) >= 4 and hull_volume(h) > 0]
     if not hulls:
         raise DatasetError("no hull with volume to build collision shapes from")
+    planes = resting_planes(hulls)
     hulls = merge_to(hulls, hulls_per_object, keep_out)
     hulls = split_to(hulls, hulls_per_object)
     hulls = sorted(hulls, key=lambda h: tuple(np.round(h.mean(0), 6)))  # stable order, independent of CoACD's
-    return np.stack([to_fixed_vertices(h, vertices_per_hull, seed=k) for k, h in enumerate(hulls)])
+    return np.stack([to_fixed_vertices(h, vertices_per_hull, seed=k, planes=planes) for k, h in enumerate(hulls)])
 
 
 def check_batchable(hulls: np.ndarray, hulls_per_object: int, vertices_per_hull: int) -> list[str]:

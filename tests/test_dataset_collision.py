@@ -12,9 +12,11 @@ from fcg.dataset_tools.collision import (
     batchable_hulls,
     check_batchable,
     fidelity,
+    flat_faces,
     general_position_margin,
-    max_volume_subset,
+    max_volume_indices,
     merge_to,
+    resting_planes,
     split_hull,
     to_fixed_vertices,
 )
@@ -51,7 +53,7 @@ def test_dense_hull_reduced_by_maximum_volume():
     sphere = trimesh.creation.icosphere(3, 0.05).vertices  # 642 extreme points
     points = to_fixed_vertices(sphere, 12)
     assert check_batchable(points[None], 1, 12) == []
-    subset = max_volume_subset(sphere, 12)
+    subset = sphere[max_volume_indices(sphere, 12)]
     pairwise = np.linalg.norm(subset[:, None] - subset[None], axis=-1) + np.eye(12)
     assert pairwise.min() > 0.03  # spread over the sphere, not clustered
     # the regular icosahedron (0.5512 r^3) is the largest 12-vertex polytope in a sphere
@@ -61,22 +63,43 @@ def test_dense_hull_reduced_by_maximum_volume():
 def test_maximum_volume_keeps_the_corners_not_a_face_point():
     cube = _cube([0, 0, 0])
     with_face_points = np.vstack([cube, [[0, 0, 0.02], [0.02, 0.005, 0.0]]])
-    subset = max_volume_subset(with_face_points, 8)
+    subset = with_face_points[max_volume_indices(with_face_points, 8)]
     assert sorted(map(tuple, np.round(subset, 6))) == sorted(map(tuple, np.round(cube, 6)))
 
 
+def test_flat_faces_of_a_box():
+    faces = flat_faces(trimesh.creation.box((0.04, 0.06, 0.1)).vertices)
+    assert [len(face) for _, face in faces] == [4] * 6
+    assert np.allclose(np.abs(faces[0][0][:3]), [1, 0, 0])  # the largest: 0.06 x 0.1
+
+
+def test_resting_planes_exclude_a_face_the_object_tips_off():
+    """A leaning slab whose top is sheared past its base cannot rest on that base."""
+    slab = trimesh.creation.box((0.02, 0.05, 0.2)).vertices
+    slab[:, 0] += np.where(slab[:, 2] > 0, 0.06, 0.0)  # top shifted 6 cm: centre 3 cm off a 2 cm base
+    normals = resting_planes([slab])[:, :3]
+    assert not np.isclose(normals @ [0, 0, -1], 1, atol=1e-6).any()
+    assert np.isclose(normals @ [0, -1, 0], 1, atol=1e-6).any()  # it lies on its broad side
+
+
 def test_a_bottle_hull_keeps_its_base():
-    """A bottle-like hull (flat base ring, dense rounded shoulder) keeps a base it can stand on."""
+    """A bottle-like hull (flat base with a rounded edge, dense shoulder) keeps a base to stand on;
+    the wider rings just above the base would give more volume, a single point of the base."""
     ring = np.linspace(0, 2 * np.pi, 48, endpoint=False)
-    base = np.stack([0.04 * np.cos(ring), 0.04 * np.sin(ring), np.zeros_like(ring)], 1)
+    circle = np.stack([np.cos(ring), np.sin(ring), np.zeros_like(ring)], 1)
+    base = [circle * [r, r, 0] + [0, 0, z] for r, z in ((0.032, 0.0), (0.037, 0.004), (0.04, 0.01))]
     dome = trimesh.creation.icosphere(3, 0.04).vertices
     dome = dome[dome[:, 2] > 0] * [1, 1, 2.5] + [0, 0, 0.1]
-    side = np.vstack([base + [0, 0, 0.1 * t] for t in np.linspace(0.1, 1, 10)])
-    hull = to_fixed_vertices(np.vstack([base, side, dome]), 16)
+    side = np.vstack([circle * [0.04, 0.04, 0] + [0, 0, 0.1 * t] for t in np.linspace(0.2, 1, 10)])
+    points = np.vstack([*base, side, dome])
+    hull = to_fixed_vertices(points, 16, planes=resting_planes([points]))
     lowest = hull[hull[:, 2] < hull[:, 2].min() + 0.002]
-    # a farthest-point spread keeps 4 base vertices spanning 0.64 of the disc
-    assert len(lowest) >= 6
-    assert ConvexHull(lowest[:, :2]).volume > 0.8 * np.pi * 0.04**2  # support polygon: area in 2D
+    assert len(lowest) >= 5
+    # support polygon (area in 2-D): most of the base disc; a farthest-point or volume-only choice keeps 1 point
+    assert ConvexHull(lowest[:, :2]).volume > 0.75 * np.pi * 0.032**2
+    volume_only = points[max_volume_indices(points, 16)]
+    assert len(volume_only[volume_only[:, 2] < 0.002]) < 3  # the case this guards against
+    assert ConvexHull(hull).volume > 0.9 * ConvexHull(volume_only).volume  # at little cost in volume
 
 
 def test_merge_takes_the_cheapest_pair():
