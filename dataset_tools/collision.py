@@ -118,7 +118,9 @@ def _facet_measures(points: np.ndarray, simplices: np.ndarray) -> np.ndarray:
     corners = points[simplices]
     if points.shape[1] == 2:
         return np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1)
-    return 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    return 0.5 * np.linalg.norm(
+        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+    )
 
 
 def max_volume_indices(points: np.ndarray, count: int, start: Sequence[int] = ()) -> list[int]:
@@ -145,7 +147,9 @@ def max_volume_indices(points: np.ndarray, count: int, start: Sequence[int] = ()
     return chosen
 
 
-def flat_faces(points: np.ndarray, min_fraction: float = FLAT_FACE_FRACTION) -> list[tuple[np.ndarray, np.ndarray]]:
+def flat_faces(
+    points: np.ndarray, min_fraction: float = FLAT_FACE_FRACTION
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """(plane [4]: outward normal, offset; vertex indices) of each flat face of the hull holding at
     least ``min_fraction`` of its surface, largest first.
 
@@ -226,7 +230,10 @@ def hull_subset(points: np.ndarray, count: int, planes: np.ndarray) -> np.ndarra
     corner_lists = []
     for plane in planes:
         on = np.flatnonzero(np.abs(points @ plane[:3] + plane[3]) < FLAT_TOLERANCE * extent)
-        if len(on) >= 3 and _affine_distance(_plane_coordinates(points[on], plane), [0, 1]).max() > 1e-3 * extent:
+        if (
+            len(on) >= 3
+            and _affine_distance(_plane_coordinates(points[on], plane), [0, 1]).max() > 1e-3 * extent
+        ):
             corner_lists.append(face_corners(points, on, plane))
     seeds: list[int] = []
     for turn in range(FACE_CORNERS - 3):
@@ -261,7 +268,9 @@ def general_position_margin(points: np.ndarray) -> tuple[int, int, float]:
     return len(hull.vertices), len(hull.simplices), margin
 
 
-def to_fixed_vertices(points: np.ndarray, count: int, seed: int = 0, planes: np.ndarray | None = None) -> np.ndarray:
+def to_fixed_vertices(
+    points: np.ndarray, count: int, seed: int = 0, planes: np.ndarray | None = None
+) -> np.ndarray:
     """Exactly ``count`` points, all extreme and in general position, spanning about the same hull;
     ``planes``: the object's resting planes (:func:`resting_planes`), whose polygons are kept."""
     points = np.asarray(points, float)
@@ -293,7 +302,9 @@ def batchable_hulls(
     hulls = merge_to(hulls, hulls_per_object, keep_out)
     hulls = split_to(hulls, hulls_per_object)
     hulls = sorted(hulls, key=lambda h: tuple(np.round(h.mean(0), 6)))  # stable order, independent of CoACD's
-    return np.stack([to_fixed_vertices(h, vertices_per_hull, seed=k, planes=planes) for k, h in enumerate(hulls)])
+    return np.stack(
+        [to_fixed_vertices(h, vertices_per_hull, seed=k, planes=planes) for k, h in enumerate(hulls)]
+    )
 
 
 def check_batchable(hulls: np.ndarray, hulls_per_object: int, vertices_per_hull: int) -> list[str]:

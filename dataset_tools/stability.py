@@ -54,7 +54,10 @@ def rest_tilt(
     for _ in range(round(seconds / model.opt.timestep)):
         mujoco.mj_step(model, data)
     end = Rotation.from_quat(np.roll(data.qpos[adr + 3 : adr + 7], -1))
-    return {"tilt_deg": tilt_deg(start, end), "moved_m": float(np.linalg.norm(data.qpos[adr : adr + 3] - origin))}
+    return {
+        "tilt_deg": tilt_deg(start, end),
+        "moved_m": float(np.linalg.norm(data.qpos[adr : adr + 3] - origin)),
+    }
 
 
 def _main(argv: Sequence[str] | None = None) -> int:

@@ -75,4 +75,6 @@ def test_default_dataset_stands_upright(tmp_path):
     config = load_config(preset="paper-explicit").dataset.model_copy(update={"root": str(tmp_path / "paper")})
     tilts = _upright_tilts(_baked(config, tmp_path / "home"))
     assert len(tilts) == len(config.categories) * config.instances_per_category
-    assert max(tilts.values()) < TILT_LIMIT_DEG, {k: round(v, 1) for k, v in tilts.items() if v >= TILT_LIMIT_DEG}
+    assert max(tilts.values()) < TILT_LIMIT_DEG, {
+        k: round(v, 1) for k, v in tilts.items() if v >= TILT_LIMIT_DEG
+    }
