@@ -222,7 +222,7 @@ def hull_subset(points: np.ndarray, count: int, planes: np.ndarray) -> np.ndarra
 
     Where the hull has a polygon on one of the object's resting ``planes`` (its base, the flat
     side it lies on), that polygon's corners are taken, in turns over the planes (largest first),
-    a quadrilateral of each before any fifth corner, using all but 4 of the budget; the rest are
+    a quadrilateral of each before any fifth corner, using at most half the budget; the rest are
     added for the largest volume.
     """
     points = np.asarray(points, float)
@@ -241,7 +241,7 @@ def hull_subset(points: np.ndarray, count: int, planes: np.ndarray) -> np.ndarra
             # a face's first four corners come in one turn: a quadrilateral (a rectangle, 64 % of
             # a disc) before the next face's, then one more corner each turn
             for corner in corners[:4] if turn == 0 else corners[turn + 3 : turn + 4]:
-                if corner not in seeds and len(seeds) < count - 4:
+                if corner not in seeds and len(seeds) < count // 2:
                     seeds.append(corner)
     return points[max_volume_indices(points, count, seeds)]
 
