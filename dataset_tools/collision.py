@@ -7,8 +7,9 @@ object. CoACD's hulls are brought to that form:
 
 - more than K hulls: merge the pair whose joint hull adds the least volume, repeatedly;
 - fewer than K: split the largest hull by a plane through its centroid, normal to its longest axis;
-- each hull to V vertices: too many, the corners of its large flat faces (where it rests on a
-  table), then the vertices that grow the hull's volume most, greedily; too few, face centroids
+- each hull to V vertices: too many, the corners of its polygons on the object's resting planes
+  (flat faces of the object's hull under its centre of mass: where it stands or lies on a table),
+  then the vertices that grow the hull's volume most, greedily; too few, face centroids
   pushed slightly outward; then a tiny deterministic jitter for general position, verified with
   scipy's ConvexHull after rounding to float32.
 """
@@ -221,7 +222,7 @@ def hull_subset(points: np.ndarray, count: int, planes: np.ndarray) -> np.ndarra
     """``count`` hull vertices that keep where the object rests on a table, then the hull's volume.
 
     Where the hull has a polygon on one of the object's resting ``planes`` (its base, the flat
-    side it lies on), that polygon's corners are taken, in turns over the planes (largest first),
+    side it lies on), that polygon's corners are taken, in turns over the planes (in their order),
     a quadrilateral of each before any fifth corner, using at most half the budget; the rest are
     added for the largest volume.
     """
