@@ -524,9 +524,9 @@ class Env:
         base = axis_angle_to_quat(jnp.array([1.0, 0.0, 0.0]) * roll)
         yaw = jax.random.uniform(k_yaw, (), minval=-math.pi, maxval=math.pi)
         q_full = quat_mul(yaw_quat(yaw), base)
-        verts = self.vertices[inst]
-        xy_full = self._workspace_xy(k_xy, quat_rotate(q_full[None], verts), init)
-        z_full = self.table_height - jnp.min(quat_rotate(q_full[None], verts)[:, 2]) + DROP_CLEARANCE
+        verts_full = quat_rotate(q_full[None], self.vertices[inst])
+        xy_full = self._workspace_xy(k_xy, verts_full, init)
+        z_full = self.table_height - jnp.min(verts_full[:, 2]) + DROP_CLEARANCE
         # near: the nominal start (target grasp NEAR_OFFSET before the hand); far: the object moved
         # further along the hand's approach direction, FAR_OFFSET in all
         extra = jnp.where(

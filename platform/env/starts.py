@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from fcg.errors import FcgError
+from fcg.utils.quat import quat_conj, quat_mul, quat_rotate
 
 IK_ITERATIONS = 200
 IK_STEP = 0.2  # rad: largest joint change per DLS iteration
@@ -71,7 +72,7 @@ def solve_arm_ik(
         err[:3] = target_pos - pos
         local = np.zeros(3)
         mujoco.mju_subQuat(local, target_quat, quat)  # quat * exp(local) = target, hand frame
-        err[3:] = _rotate(quat, local)  # world frame, as the site Jacobian
+        err[3:] = quat_rotate(quat, local)  # world frame, as the site Jacobian
         if np.linalg.norm(err[:3]) < 1e-5 and np.linalg.norm(err[3:]) < 1e-4:
             break
         mujoco.mj_jacSite(m, d, jacp, jacr, chain.hand_site)
@@ -87,18 +88,6 @@ def solve_arm_ik(
     return q, float(np.linalg.norm(target_pos - pos)), float(np.linalg.norm(rot_err))
 
 
-def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    out = np.zeros(3)
-    mujoco.mju_rotVecQuat(out, np.asarray(v, float), np.asarray(quat, float))
-    return out
-
-
-def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
-    return out
-
-
 def index_tip_in_hand(m: mujoco.MjModel, chain: ArmChain, index_tip_site: int) -> np.ndarray:
     """The index fingertip in the hand frame at the open hand (a constraint grasp gives the tip,
     the hand position follows from it)."""
@@ -107,9 +96,7 @@ def index_tip_in_hand(m: mujoco.MjModel, chain: ArmChain, index_tip_site: int) -
     d.qpos[chain.hand_qpos] = chain.open_fingers
     mujoco.mj_kinematics(m, d)
     pos, quat = _hand_pose(m, d, chain)
-    inv = np.zeros(4)
-    mujoco.mju_negQuat(inv, quat)
-    return _rotate(inv, d.site_xpos[index_tip_site] - pos)
+    return quat_rotate(quat_conj(quat), d.site_xpos[index_tip_site] - pos)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -158,10 +145,10 @@ def nominal_starts(
     out = {k: [] for k in ("arm_q", "obj_pos", "approach", "residual_pos", "residual_rot")}
     for verts, (g_pos, g_quat) in zip(vertices, hand_targets, strict=True):
         z = table_height - float(np.min(verts[:, 2])) + clearance
-        g_world = _rotate(obj_quat, g_pos)
+        g_world = quat_rotate(obj_quat, np.asarray(g_pos, float))
         obj_pos = np.array([neutral_pos[0] - g_world[0], neutral_pos[1] - g_world[1], z])
-        target_quat = _mul(obj_quat, g_quat)
-        palm_normal = _rotate(target_quat, [0.0, 0.0, 1.0])
+        target_quat = quat_mul(obj_quat, np.asarray(g_quat, float))
+        palm_normal = quat_rotate(target_quat, np.array([0.0, 0.0, 1.0]))
         target_pos = obj_pos + g_world - offset * palm_normal
         q, e_pos, e_rot = solve_arm_ik(m, chain, neutral_arm, target_pos, target_quat)
         horizontal = palm_normal[:2]
