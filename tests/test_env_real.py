@@ -8,8 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from fcg.config import load_config
 from fcg.env import make_env
-from fcg.env.scripted import grasp_approach_action
+from fcg.env.scripted import grasp_approach_action, grasp_lift_action
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]  # compiles take 5-15 min under load
 NUM_ENVS = 3  # one slot per instance in eval mode
@@ -146,3 +147,34 @@ def test_eval_mode_random_policy_has_no_pregrasp(explicit_eval):
         200,
     )
     assert not pregrasp.any() and not success.any()
+
+
+@pytest.fixture(scope="module")
+def constraint(smoke_dataset):
+    """The constraint representation with the paper's 3 stages (reach, lift, full)."""
+    stages = load_config("paper-constraint").curriculum.stages
+    return _compiled(smoke_dataset, env__representation="constraint", curriculum__stages=stages)
+
+
+def test_scripted_lift_reaches_constraint_target_of_the_lift_stage(constraint):
+    """Stage 2 ("lift": hand further away, lifting required): approach, close, lift; r_T (index
+    tip on its target, hand turned right, object 15 cm up) fires and ends the episode."""
+    env, reset, step = constraint
+    lift_stage = [s.name for s in env.cfg.curriculum.stages].index("lift")
+    state = reset(jax.random.PRNGKey(0), lift_stage)
+    success, _, ended, played, state = _run(env, step, state, lambda s: grasp_lift_action(env, s), 200)
+    assert success.all(), f"no r_T for instances {played[~success]} (ended at {ended})"
+
+
+def test_constraint_lift_stage_needs_the_lift(constraint):
+    """The same approach without lifting ends no lift-stage episode, and the reach stage (no
+    lift required) ends on it: r_T's lifting term is what the stages switch."""
+    env, reset, step = constraint
+    names = [s.name for s in env.cfg.curriculum.stages]
+    approach = lambda s: grasp_approach_action(env, s)  # noqa: E731
+    success, *_ = _run(env, step, reset(jax.random.PRNGKey(1), names.index("lift")), approach, 200)
+    assert not success.any()
+    success, _, ended, played, _ = _run(
+        env, step, reset(jax.random.PRNGKey(2), names.index("reach")), approach, 200
+    )
+    assert success.all(), f"no r_T at the reach stage for instances {played[~success]} (ended at {ended})"

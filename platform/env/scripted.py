@@ -78,6 +78,38 @@ def approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, rot_tol: float):
     return goal, at_grasp
 
 
+HOLD_RADIUS = 0.02  # m: once the fingers close, the grasp counts as held while the hand stays this close
+LIFT_STEP = 0.05  # m: while holding, the hand's goal is this far above where it is (v_max caps the speed)
+
+
+def _hand_and_grasp(env, state):
+    """Hand pose, each env's explicit target grasp ``[num_envs, 12]`` and that grasp's pose in the
+    world (it moves with the object)."""
+    d = state.data
+    grasps = jnp.asarray(np.stack([i.grasp_explicit for i in env.instances]))[state.info["instance_id"]]
+    hand_pos = d.site_xpos[:, env.hand_site]
+    hand_quat = quat_mul(d.xquat[:, env.hand_body], jnp.asarray(env.mj_model.site_quat[env.hand_site]))
+    obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
+    grasp_pos, grasp_quat = pose_from_frame(obj_pos, obj_quat, grasps[:, :3], grasps[:, 3:7])
+    return hand_pos, hand_quat, grasps, grasp_pos, grasp_quat
+
+
+def _action(env, state, hand_pos, hand_quat, goal_pos, goal_quat, finger_goal, gain):
+    cfg = env.cfg
+    dt = cfg.env.control_dt
+    pose = pose_action(
+        hand_pos,
+        hand_quat,
+        goal_pos,
+        goal_quat,
+        cfg.reward.v_hand_linear * dt,
+        cfg.reward.v_hand_angular * dt,
+        gain,
+    )
+    a_f = jnp.clip(gain * (finger_goal - state.info["finger_target"]) / (cfg.reward.v_finger * dt), -1.0, 1.0)
+    return jnp.concatenate([pose, a_f], axis=-1)
+
+
 def grasp_approach_action(env, state, gain: float = 0.5):
     """The reference controller: approach each env's explicit target grasp (:func:`approach_goal`),
     and close the fingers to the target joints there. It uses the instance's explicit grasp in
@@ -85,26 +117,38 @@ def grasp_approach_action(env, state, gain: float = 0.5):
 
     ``env`` is a :class:`fcg.env.env.Env`, ``state`` its batched state; returns ``[num_envs, 11]``.
     """
-    cfg = env.cfg
-    d = state.data
-    dt = cfg.env.control_dt
-    grasps = jnp.asarray(np.stack([i.grasp_explicit for i in env.instances]))[state.info["instance_id"]]
-    hand_pos = d.site_xpos[:, env.hand_site]
-    hand_quat = quat_mul(d.xquat[:, env.hand_body], jnp.asarray(env.mj_model.site_quat[env.hand_site]))
-    obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
-    grasp_pos, grasp_quat = pose_from_frame(obj_pos, obj_quat, grasps[:, :3], grasps[:, 3:7])
-    goal, at_grasp = approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, cfg.reward.threshold_rotation)
-    fingers = state.info["finger_target"]
+    hand_pos, hand_quat, grasps, grasp_pos, grasp_quat = _hand_and_grasp(env, state)
+    goal, at_grasp = approach_goal(
+        hand_pos, hand_quat, grasp_pos, grasp_quat, env.cfg.reward.threshold_rotation
+    )
     open_fingers = jnp.asarray(env.hand_ctrl_range[:, 0])
     finger_goal = jnp.where(at_grasp[:, None], grasps[:, 7:12], open_fingers)
-    pose = pose_action(
-        hand_pos,
-        hand_quat,
-        goal,
-        grasp_quat,
-        cfg.reward.v_hand_linear * dt,
-        cfg.reward.v_hand_angular * dt,
-        gain,
+    return _action(env, state, hand_pos, hand_quat, goal, grasp_quat, finger_goal, gain)
+
+
+def grasp_lift_action(env, state, gain: float = 0.5):
+    """The reference controller with lifting (constraint stages that require it): approach as
+    :func:`grasp_approach_action`; at the grasp, close every flexion joint to its limit (the
+    opposition keeps the grasp's value, as in the eval's close test); once closed, raise the hand
+    while keeping the grasp's orientation. Stateless: the phase is read from the finger targets and
+    the hand-to-grasp distance, so a dropped object sends the hand back to approach with open
+    fingers. Returns ``[num_envs, 11]``.
+    """
+    hand_pos, hand_quat, grasps, grasp_pos, grasp_quat = _hand_and_grasp(env, state)
+    goal, at_grasp = approach_goal(
+        hand_pos, hand_quat, grasp_pos, grasp_quat, env.cfg.reward.threshold_rotation
     )
-    a_f = jnp.clip(gain * (finger_goal - fingers) / (cfg.reward.v_finger * dt), -1.0, 1.0)
-    return jnp.concatenate([pose, a_f], axis=-1)
+    fingers = state.info["finger_target"]
+    lo, hi = (jnp.asarray(env.hand_ctrl_range[:, k]) for k in (0, 1))
+    mask = jnp.asarray(CLOSING_FINGERS)
+    closed_goal = jnp.where(mask, hi, grasps[:, 7:12])
+    # closing has begun once every flexion target is at or past the grasp's; closed near the limit
+    closing = jnp.all(jnp.where(mask, fingers >= grasps[:, 7:12] - 1e-3, True), axis=-1)
+    closed = jnp.all(jnp.where(mask, fingers >= hi - 0.02 * (hi - lo), True), axis=-1)
+    near = jnp.linalg.norm(hand_pos - grasp_pos, axis=-1) < HOLD_RADIUS
+    holding = (closing & near) | at_grasp
+    lifting = holding & closed
+    up = jnp.array([0.0, 0.0, LIFT_STEP])
+    goal = jnp.where(lifting[:, None], hand_pos + up, jnp.where(holding[:, None], grasp_pos, goal))
+    finger_goal = jnp.where(holding[:, None], closed_goal, jnp.where(at_grasp[:, None], grasps[:, 7:12], lo))
+    return _action(env, state, hand_pos, hand_quat, goal, grasp_quat, finger_goal, gain)

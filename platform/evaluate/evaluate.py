@@ -37,6 +37,21 @@ def resolve_target(target: str, root: str | Path) -> tuple[Run, Path]:
     return run, checkpoints[-1]
 
 
+def check_dataset(run: Run, config: Config) -> None:
+    """An exported policy names the dataset it was trained on: refuse to evaluate it on another."""
+    expected = run.meta().get("dataset_hash")
+    if not expected:
+        return
+    root = dataset_root(config.dataset)
+    found = dataset_hash(root)
+    if found != expected:
+        state = f"has hash {found}" if found else "is not baked"
+        raise RunError(
+            f"{root}: {state}, the policy {run.path} was trained on dataset {expected}; bake it with "
+            f"`fcg dataset bake --preset {config.preset}` (same code version)"
+        )
+
+
 def eval_env(config: Config, split: str):
     """The eval-mode env of one split, with a whole number of slots per instance."""
     cfg = config.model_copy(deep=True)
@@ -76,6 +91,7 @@ def evaluate_run(
 ) -> dict[str, Any]:
     """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``."""
     config = run.config()
+    check_dataset(run, config)
     enable_compilation_cache(run.path.parent)
     attempts = attempts or config.eval.attempts
     splits = ["train", "test"] if split == "all" else [split]

@@ -77,7 +77,18 @@ def show(run_id: str, root: str = RootOption) -> None:
     run = Registry(root).get(run_id)
     meta = run.meta()
     console.rule(f"run {run.id}")
-    for key in ("name", "group", "tags", "status", "preset", "seed", "start_time", "end_time", "device", "command_line"):
+    for key in (
+        "name",
+        "group",
+        "tags",
+        "status",
+        "preset",
+        "seed",
+        "start_time",
+        "end_time",
+        "device",
+        "command_line",
+    ):
         console.print(f"[bold]{key}[/bold]: {meta.get(key)}")
     code = meta.get("code", {})
     console.print(f"[bold]code[/bold]: {code.get('commit')} {'(dirty)' if code.get('dirty') else ''}")
@@ -148,7 +159,11 @@ def compare(
 
 
 @app.command()
-def rm(run_ids: list[str], yes: bool = typer.Option(False, "--yes", "-y", help="do not ask"), root: str = RootOption) -> None:
+def rm(
+    run_ids: list[str],
+    yes: bool = typer.Option(False, "--yes", "-y", help="do not ask"),
+    root: str = RootOption,
+) -> None:
     """Delete runs (asks unless --yes)."""
     registry = Registry(root)
     runs = [registry.get(r) for r in run_ids]
@@ -158,3 +173,29 @@ def rm(run_ids: list[str], yes: bool = typer.Option(False, "--yes", "-y", help="
             continue
         registry.remove(run)
         console.print(f"deleted {run.id}")
+
+
+@app.command()
+def export(
+    run_id: str,
+    name: str = typer.Option(..., "--name", help="name of the exported run (e.g. best-explicit)"),
+    checkpoint: str = typer.Option(None, "--checkpoint", help="checkpoint file (default: the newest)"),
+    dataset: str = typer.Option(
+        None, "--dataset", help="baked dataset the run trained on (default: its config's)"
+    ),
+    to: str = typer.Option(None, "--to", help="runs folder to export into (default: --root)"),
+    root: str = RootOption,
+) -> None:
+    """A run's policy as a small new run (optimiser state dropped, compressed) to commit or copy."""
+    from fcg.runs.export import export_policy
+
+    run = Registry(root).get(run_id)
+    exported = export_policy(
+        run,
+        Registry(to or root),
+        name,
+        Path(checkpoint) if checkpoint else None,
+        Path(dataset) if dataset else None,
+    )
+    size = sum(p.stat().st_size for p in exported.path.rglob("*") if p.is_file())
+    console.print(f"exported {run.id} as {exported.id} ({name}) in {exported.path}, {size / 1e6:.1f} MB")

@@ -77,6 +77,11 @@ def register(app: typer.Typer) -> None:
                 )
             run = Registry(root or "runs").get(resume)
             meta = run.meta()
+            if "exported_from" in meta:
+                raise RunError(
+                    f"{run.path}: an exported policy (optimiser state dropped); resume its source run "
+                    f"{meta['exported_from'].get('run')} instead"
+                )
             if (
                 meta.get("status") == "running"
                 and not is_stale(meta)

@@ -1,0 +1,105 @@
+"""``fcg runs export``: a trained policy as a small, self-contained run that can live in git.
+
+The export is a run folder of its own (new id, the given name) holding the source run's resolved
+config, metrics and eval tables, and one checkpoint in the usual format whose optimiser moments
+are zeroed and whose file is compressed: the policy (network parameters, observation normaliser)
+is exact, the Adam state is gone. ``fcg eval`` and ``fcg view`` use it as they use any run;
+``fcg train --resume`` refuses it (a resume would silently restart Adam). The config's
+``dataset.root`` is cleared, so the policy looks for its dataset where ``fcg dataset bake`` puts it
+by default, and ``meta.json`` records the hash of the dataset it was trained on (``fcg eval``
+refuses a different one).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from fcg.dataset_tools.paths import dataset_root
+from fcg.errors import RunError
+from fcg.evaluate.rollouts import dataset_hash
+from fcg.runs.registry import Registry, Run, now_iso
+from fcg.train.checkpoint import CheckpointError, checkpoint_name, list_checkpoints
+from fcg.utils.atomic import atomic_open
+
+OPTIMISER_LEAF = ".opt_state"  # leaf paths of TrainState.opt_state start with this (ppo.TrainState)
+
+
+def strip_optimiser(source: Path, target: Path) -> dict:
+    """Copy checkpoint ``source`` to ``target`` with every floating optimiser leaf zeroed, compressed;
+    returns its meta. The leaf list, shapes and dtypes stay, so ``load_checkpoint`` reads it."""
+    try:
+        with np.load(source, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(arrays["__meta__"].tobytes().decode())
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise CheckpointError(f"{source}: unreadable checkpoint ({exc})") from None
+    for i, leaf in enumerate(meta["leaves"]):
+        key = f"leaf_{i:05d}"
+        if leaf["path"].startswith(OPTIMISER_LEAF) and np.issubdtype(arrays[key].dtype, np.floating):
+            arrays[key] = np.zeros_like(arrays[key])
+    meta["optimiser_state"] = "dropped by fcg runs export"
+    arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    with atomic_open(target, "wb") as handle:
+        handle.write(buffer.getvalue())
+    return meta
+
+
+def export_policy(
+    run: Run, registry: Registry, name: str, checkpoint: Path | None = None, dataset: Path | None = None
+) -> Run:
+    """Export ``run``'s newest (or the given) checkpoint as a new run named ``name`` in ``registry``.
+
+    ``dataset`` is the folder the policy was trained on (default: the run's ``dataset.root``); its
+    manifest hash goes into the export's meta (the toy env uses no dataset)."""
+    checkpoints = list_checkpoints(run.checkpoints)
+    checkpoint = checkpoint or (checkpoints[-1] if checkpoints else None)
+    if checkpoint is None:
+        raise RunError(f"{run.checkpoints}: the run has no checkpoint to export")
+    config = run.config()
+    trained_on = Path(dataset) if dataset else dataset_root(config.dataset)
+    digest = dataset_hash(trained_on) if config.env.kind == "mjx" else None  # the toy env has none
+    if digest == "":
+        raise RunError(
+            f"{trained_on / 'manifest.json'}: missing, so the policy's dataset cannot be identified "
+            "(pass --dataset FOLDER: the baked dataset the run trained on)"
+        )
+    source_meta = run.meta()
+    config.dataset.root = None
+    export = registry.create(
+        config,
+        name=name,
+        tags=source_meta.get("tags", []),
+        group=None,
+        extra_meta={
+            "exported_from": {
+                "run": run.id, "name": source_meta.get("name"), "checkpoint": checkpoint.name,
+                "host": source_meta.get("host"), "device": source_meta.get("device"),
+                "code": source_meta.get("code"), "packages": source_meta.get("packages"),
+                "train_wall_time": source_meta.get("train_wall_time"),
+            },
+            "dataset_hash": digest,
+        },
+    )  # fmt: skip
+    meta = strip_optimiser(checkpoint, export.checkpoints / checkpoint_name(_env_steps(checkpoint)))
+    for item in ("metrics.jsonl",):
+        if (run.path / item).is_file():
+            shutil.copy2(run.path / item, export.path / item)
+    for item in run.eval_dir.glob("*"):
+        if item.is_file():
+            shutil.copy2(item, export.eval_dir / item.name)
+    export.update_meta(
+        status="finished", end_time=now_iso(), env_steps=meta.get("env_steps"),
+        updates=meta.get("update"), curriculum_stage=(meta.get("curriculum") or {}).get("stage"),
+    )  # fmt: skip
+    return export
+
+
+def _env_steps(checkpoint: Path) -> int:
+    return int(checkpoint.stem.split("-")[1])
