@@ -128,11 +128,13 @@ def grasp_approach_action(env, state, gain: float = 0.5):
 
 def grasp_lift_action(env, state, gain: float = 0.5):
     """The reference controller with lifting (constraint stages that require it): approach as
-    :func:`grasp_approach_action`; at the grasp, close every flexion joint to its limit (the
-    opposition keeps the grasp's value, as in the eval's close test); once closed, raise the hand
-    while keeping the grasp's orientation. Stateless: the phase is read from the finger targets and
-    the hand-to-grasp distance, so a dropped object sends the hand back to approach with open
-    fingers. Returns ``[num_envs, 11]``.
+    :func:`grasp_approach_action`; at the grasp, bring the fingers to the grasp's joints, then
+    close every flexion joint to its limit (the opposition keeps the grasp's value, as in the
+    eval's close test); once closed, raise the hand while keeping the grasp's orientation.
+    Stateless: the phase is read from the finger targets and the hand-to-grasp distance. Once the
+    fingers have left the open position the hand stays engaged while within ``HOLD_RADIUS`` of the
+    grasp (contact pushes it a few mm); further off, it opens and approaches again.
+    Returns ``[num_envs, 11]``.
     """
     hand_pos, hand_quat, grasps, grasp_pos, grasp_quat = _hand_and_grasp(env, state)
     goal, at_grasp = approach_goal(
@@ -141,14 +143,14 @@ def grasp_lift_action(env, state, gain: float = 0.5):
     fingers = state.info["finger_target"]
     lo, hi = (jnp.asarray(env.hand_ctrl_range[:, k]) for k in (0, 1))
     mask = jnp.asarray(CLOSING_FINGERS)
-    closed_goal = jnp.where(mask, hi, grasps[:, 7:12])
-    # closing has begun once every flexion target is at or past the grasp's; closed near the limit
-    closing = jnp.all(jnp.where(mask, fingers >= grasps[:, 7:12] - 1e-3, True), axis=-1)
-    closed = jnp.all(jnp.where(mask, fingers >= hi - 0.02 * (hi - lo), True), axis=-1)
+    flexing = jnp.where(mask, fingers > lo + 0.05 * (hi - lo), False).any(axis=-1)
     near = jnp.linalg.norm(hand_pos - grasp_pos, axis=-1) < HOLD_RADIUS
-    holding = (closing & near) | at_grasp
-    lifting = holding & closed
+    engaged = at_grasp | (near & flexing)
+    shaped = jnp.all(jnp.where(mask, fingers >= grasps[:, 7:12] - 1e-3, True), axis=-1)
+    closed = jnp.all(jnp.where(mask, fingers >= hi - 0.02 * (hi - lo), True), axis=-1)
+    lifting = engaged & closed
     up = jnp.array([0.0, 0.0, LIFT_STEP])
-    goal = jnp.where(lifting[:, None], hand_pos + up, jnp.where(holding[:, None], grasp_pos, goal))
-    finger_goal = jnp.where(holding[:, None], closed_goal, jnp.where(at_grasp[:, None], grasps[:, 7:12], lo))
+    goal = jnp.where(lifting[:, None], hand_pos + up, jnp.where(engaged[:, None], grasp_pos, goal))
+    closing = jnp.where(mask, hi, grasps[:, 7:12])
+    finger_goal = jnp.where(engaged[:, None], jnp.where(shaped[:, None], closing, grasps[:, 7:12]), lo)
     return _action(env, state, hand_pos, hand_quat, goal, grasp_quat, finger_goal, gain)

@@ -20,8 +20,12 @@ def register(app: typer.Typer) -> None:
         attempts: int = typer.Option(None, "--attempts", help="attempts per object (default: eval.attempts)"),
         seed: int = typer.Option(0, "--seed"),
         root: str = typer.Option("runs", "--root", envvar="FCG_RUNS", help="runs folder"),
+        dataset: str = typer.Option(
+            None, "--dataset", help="evaluate on this baked dataset (folder or name)"
+        ),
     ) -> None:
         """Evaluate a checkpoint with the paper's protocol; writes <run>/eval/results.{json,md}."""
+        from fcg.dataset_tools.paths import resolve_dataset
         from fcg.errors import ConfigError
         from fcg.evaluate.evaluate import evaluate_run, resolve_target
         from fcg.evaluate.table import markdown
@@ -41,6 +45,7 @@ def register(app: typer.Typer) -> None:
                     tasks[name] = progress.add_task(f"eval {name}", total=total)
                 progress.update(tasks[name], completed=done)
 
-            results = evaluate_run(run, checkpoint, split, attempts, seed, progress=report)
+            folder = None if dataset is None else resolve_dataset(dataset)
+            results = evaluate_run(run, checkpoint, split, attempts, seed, progress=report, dataset=folder)
         console.print(Markdown(markdown(results)))
         console.print(f"wrote {run.eval_dir / 'results.json'} and results.md")

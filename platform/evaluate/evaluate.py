@@ -38,7 +38,8 @@ def resolve_target(target: str, root: str | Path) -> tuple[Run, Path]:
 
 
 def check_dataset(run: Run, config: Config) -> None:
-    """An exported policy names the dataset it was trained on: refuse to evaluate it on another."""
+    """An exported policy names the dataset it was trained on: refuse to evaluate it on another
+    one found by default (an explicit ``fcg eval --dataset`` is the way to test it elsewhere)."""
     expected = run.meta().get("dataset_hash")
     if not expected:
         return
@@ -48,7 +49,8 @@ def check_dataset(run: Run, config: Config) -> None:
         state = f"has hash {found}" if found else "is not baked"
         raise RunError(
             f"{root}: {state}, the policy {run.path} was trained on dataset {expected}; bake it with "
-            f"`fcg dataset bake --preset {config.preset}` (same code version)"
+            f"`fcg dataset bake --preset {config.preset}` (same code version), or evaluate on another "
+            "dataset on purpose with --dataset FOLDER"
         )
 
 
@@ -88,10 +90,17 @@ def evaluate_run(
     attempts: int | None = None,
     seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
+    dataset: Path | None = None,
 ) -> dict[str, Any]:
-    """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``."""
+    """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``.
+
+    ``dataset`` evaluates on another baked dataset than the run's (its own train/test split);
+    the results name both datasets' hashes."""
     config = run.config()
-    check_dataset(run, config)
+    if dataset is None:
+        check_dataset(run, config)
+    else:
+        config.dataset.root = str(dataset)
     enable_compilation_cache(run.path.parent)
     attempts = attempts or config.eval.attempts
     splits = ["train", "test"] if split == "all" else [split]
@@ -101,6 +110,10 @@ def evaluate_run(
         "attempts_per_object": attempts, "episode_steps": config.eval.episode_steps, "confidence": 0.95,
         "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
     }  # fmt: skip
+    if config.env.kind == "mjx":
+        results["dataset"] = {"root": str(dataset_root(config.dataset)),
+                              "hash": dataset_hash(dataset_root(config.dataset)),
+                              "trained_on": run.meta().get("dataset_hash")}  # fmt: skip
     for i, name in enumerate(splits):
         env = eval_env(config, name)
         state, meta = load_policy_state(config, env, checkpoint)

@@ -93,6 +93,16 @@ def markdown(results: dict[str, Any]) -> str:
         f"{results['attempts_per_object']} attempts per object, {results['episode_steps']} steps per attempt. "
         f"Success rates in %: mean ± {conf} % confidence interval (normal approximation, as in the paper).",
         "",
+    ]
+    if "dataset" in results:
+        d = results["dataset"]
+        other = d.get("trained_on") and d["trained_on"] != d["hash"]
+        lines += [
+            f"Dataset {d['root']} (hash {d['hash']})"
+            + (f", **not** the one the policy was trained on ({d['trained_on']})." if other else "."),
+            "",
+        ]
+    lines += [
         f"| {title} | " + " | ".join(columns) + " |",
         "|---|" + "---|" * len(columns),
     ]
