@@ -42,28 +42,6 @@ from fcg.robot import hand
 _CASES = ("explicit", "explicit_approach", "constraint", "constraint_approach")
 
 
-def _chain(m: mujoco.MjModel):
-    """The env's ArmChain for a scene (same construction as ``fcg.env.env``: hinge joints from the
-    world to the hand site's body are the arm; the other actuators the 5 hand DoF)."""
-    from fcg.env.starts import ArmChain
-
-    hand_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "hand")
-    hand_body = int(m.site_bodyid[hand_site])
-    bodies, body = [], hand_body
-    while body > 0:
-        bodies.append(body)
-        body = int(m.body_parentid[body])
-    arm = [j for b in reversed(bodies) for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])]
-    arm_act = [a for a in range(m.nu) if int(m.actuator_trnid[a, 0]) in arm]
-    hand_act = [a for a in range(m.nu) if a not in arm_act]
-    tips = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"tip_{d}") for d in hand.DIGIT_NAMES]
-    return ArmChain(
-        hand_site=hand_site, hand_body=hand_body, arm_qpos=m.jnt_qposadr[arm], arm_dof=m.jnt_dofadr[arm],
-        arm_range=m.jnt_range[arm], hand_qpos=m.jnt_qposadr[m.actuator_trnid[hand_act, 0]],
-        open_fingers=m.actuator_ctrlrange[hand_act, 0], tip_sites=np.array(tips),
-    )  # fmt: skip
-
-
 def _subtree_geoms(m: mujoco.MjModel, root_body: int) -> set[int]:
     bodies = {root_body}
     for b in range(root_body + 1, m.nbody):
@@ -79,7 +57,7 @@ def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
     Cases: ``explicit`` (target joints), ``constraint`` (open hand, index tip on the target) and
     ``<kind>_approach``: the open hand ``APPROACH_DISTANCE`` before that target along its palm
     normal (the curriculum's first-stage start)."""
-    from fcg.env.starts import nominal_starts
+    from fcg.env.starts import arm_chain, nominal_starts
     from fcg.robot.model import NEUTRAL_ARM_Q
     from fcg.robot.scene import build_scene
 
@@ -87,7 +65,7 @@ def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
     mesh = read_visual(folder / "visual.obj")
     grasps = load_grasps(folder / "grasps.json")
     m = build_scene(hulls, robot_cfg).compile()
-    chain = _chain(m)
+    chain = arm_chain(m)
     obj_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
     obj_geoms = {g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == obj_body}
     hand_geoms = _subtree_geoms(m, chain.hand_body) & {g for g in range(m.ngeom) if m.geom_contype[g]}

@@ -105,6 +105,9 @@ class RobotConfig(Section):
     hand_kv: float = Field(0.3, ge=0)
     ik_iterations: int = Field(3, ge=1, le=50)
     ik_damping: float = Field(0.02, gt=0)
+    closed_form_ik: bool = Field(
+        True, description="IK and |det J| from the UR5e's DH chain when it is the scene's arm (else MJX's)"
+    )
     table_min: tuple[float, float] = Field(
         (0.0, -0.6), description="table top x, y extent (world); off it = fell"
     )

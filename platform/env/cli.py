@@ -53,6 +53,7 @@ def bench_env(env, steps: int, seed: int = 0) -> dict:
         "instances": env.num_instances,
         "representation": env.representation,
         "substeps": env.cfg.env.substeps,
+        "arm_ik": "ur5e closed form" if getattr(env, "analytic_arm", False) else "mjx jacobian",
         "reset_compile_s": t_reset,
         "step_compile_s": t_compile,
         "step_s": elapsed / steps,

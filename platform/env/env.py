@@ -38,14 +38,16 @@ from fcg.env.math import (
     quat_mul,
     quat_normalize,
     quat_rotate,
+    quat_to_mat,
     quat_to_rotvec,
     yaw_quat,
 )
 from fcg.env.scripted import closing_fingers, grasp_held, lift_goal, pose_action
 from fcg.env.sdf import SdfBank, sdf_query, stack_sdfs
+from fcg.env.starts import FINGERS
 from fcg.errors import DatasetError, FcgError
+from fcg.robot import kinematics
 
-FINGERS = ("thumb", "index", "middle", "ring", "little")
 PLACEMENTS = ("near", "far", "full")
 NEAR_OFFSET = 0.05  # m: stage "near", object this far beyond the target grasp (paper: 5 cm)
 FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform
@@ -227,44 +229,17 @@ class Env:
         free = ident(mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self.object_qpos = int(m.jnt_qposadr[free])
         self.object_dof = int(m.jnt_dofadr[free])
-        self.hand_site = ident(mujoco.mjtObj.mjOBJ_SITE, "hand")
-        self.hand_body = int(m.site_bodyid[self.hand_site])
-        self.tip_sites = np.array([ident(mujoco.mjtObj.mjOBJ_SITE, f"tip_{f}") for f in FINGERS])
+        self.chain = chain = S.arm_chain(m)
+        self.hand_site, self.hand_body, self.tip_sites = chain.hand_site, chain.hand_body, chain.tip_sites
         self.mid_sites = np.array([ident(mujoco.mjtObj.mjOBJ_SITE, f"mid_{f}") for f in FINGERS])
-        # the arm: every hinge/slide joint on the chain from the world to the hand site's body
-        chain, body = [], self.hand_body
-        while body > 0:
-            chain.append(body)
-            body = int(m.body_parentid[body])
-        arm = [
-            j
-            for b in reversed(chain)
-            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])
-            if int(m.jnt_type[j]) in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-        ]
-        if len(arm) != 6:
-            raise FcgError(f"scene: the hand's kinematic chain has {len(arm)} arm joints, expected 6")
-        self.arm_joints = np.array(arm)
-        self.arm_qpos = m.jnt_qposadr[self.arm_joints]
-        self.arm_dof = m.jnt_dofadr[self.arm_joints]
-        self.arm_range = m.jnt_range[self.arm_joints].astype(np.float32)
-        joint_act = {
-            int(m.actuator_trnid[a, 0]): a
-            for a in range(m.nu)
-            if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
-        }
-        missing = [int(j) for j in arm if int(j) not in joint_act]
-        if missing:
-            raise FcgError(f"scene: arm joints {missing} have no joint actuator")
-        self.arm_act = np.array([joint_act[int(j)] for j in arm])
-        self.hand_act = np.array([a for a in range(m.nu) if a not in set(self.arm_act.tolist())])
-        if len(self.hand_act) != 5:
-            raise FcgError(f"scene: expected 5 hand actuators, found {len(self.hand_act)}")
-        self.hand_qpos = m.jnt_qposadr[m.actuator_trnid[self.hand_act, 0]]
+        self.arm_qpos, self.arm_dof, self.arm_range = chain.arm_qpos, chain.arm_dof, chain.arm_range
+        self.arm_act, self.hand_act, self.hand_qpos = chain.arm_act, chain.hand_act, chain.hand_qpos
         self.hand_ctrl_range = m.actuator_ctrlrange[self.hand_act].astype(np.float32)
         self.neutral_arm = self._neutral_arm(m)
         self.table_height = float(self.cfg.robot.table_height)
         self.base_pos = np.asarray(self.cfg.robot.base_pos, dtype=np.float32)
+        # IK and |det J| in the UR5e's closed form when it is this scene's arm (fcg bench env says which)
+        self.analytic_arm = self.cfg.robot.closed_form_ik and S.is_ur5e_arm(m, self.chain, self.base_pos)
 
     def _neutral_arm(self, m: mujoco.MjModel) -> np.ndarray:
         """The arm's neutral (high-manipulability) configuration: the scene's keyframe 'neutral'
@@ -316,11 +291,7 @@ class Env:
 
     def _start_arrays(self, m: mujoco.MjModel) -> None:
         """Nominal starts per instance and the bank of random arm poses (``starts.py``)."""
-        chain = S.ArmChain(
-            hand_site=self.hand_site, hand_body=self.hand_body, arm_qpos=self.arm_qpos,
-            arm_dof=self.arm_dof, arm_range=self.arm_range, hand_qpos=self.hand_qpos,
-            open_fingers=self.hand_ctrl_range[:, 0], tip_sites=self.tip_sites,
-        )  # fmt: skip
+        chain = self.chain
         tip = S.index_tip_in_hand(m, chain, int(self.tip_sites[FINGERS.index("index")]))
         hand_targets = [self._start_hand_target(inst, tip) for inst in self.instances]
         nominal = S.nominal_starts(
@@ -442,8 +413,11 @@ class Env:
         clearance = jnp.min(verts_z) - self.table_height
         away = obj_pos[:2] - self.base_pos[:2]
         nominal = yaw_quat(jnp.arctan2(away[1], away[0]))
-        jacp, jacr = mjx_support.jac(model, d, hand_pos, self.hand_body)
-        jac = jnp.concatenate([jacp[self.arm_dof].T, jacr[self.arm_dof].T])
+        if self.analytic_arm:
+            jac_det = kinematics.manipulability(d.qpos[self.arm_qpos])  # |det J|: r_MP takes the abs
+        else:
+            jacp, jacr = mjx_support.jac(model, d, hand_pos, self.hand_body)
+            jac_det = jnp.linalg.det(jnp.concatenate([jacp[self.arm_dof].T, jacr[self.arm_dof].T]))
         return {
             "hand_pos": hand_pos,
             "hand_quat": hand_quat,
@@ -457,7 +431,7 @@ class Env:
             "dhj": dhj,
             "dor": quat_distance(obj_quat, nominal),
             "clearance": clearance,
-            "jac_det": jnp.linalg.det(jac),
+            "jac_det": jac_det,
         }
 
     def _observe(self, rng, q: dict, d: mjx.Data, info: dict):
@@ -622,11 +596,18 @@ class Env:
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
 
     def _ik(self, model, d, target_pos, target_quat):
-        """Damped least-squares IK of the hand site over the 6 arm joints, from the current pose.
-
-        The first iteration uses ``d``'s kinematics; the rest run in a ``fori_loop`` so the
-        kinematics are traced (and compiled) once, whatever ``ik_iterations`` is."""
+        """Damped least-squares IK of the hand site over the 6 arm joints, from the current pose:
+        the UR5e's closed form (``fcg.robot.kinematics.solve_ik``, joint steps capped) when it is
+        the scene's arm, else MJX's Jacobian. In the MJX form the first iteration uses ``d``'s
+        kinematics; the rest run in a ``fori_loop`` so the kinematics are traced (and compiled)
+        once, whatever ``ik_iterations`` is."""
         damping = self.cfg.robot.ik_damping
+        if self.analytic_arm:
+            q = kinematics.solve_ik(
+                d.qpos[self.arm_qpos], target_pos, quat_to_mat(target_quat), self.cfg.robot.ik_iterations,
+                damping, self.base_pos,
+            )  # fmt: skip
+            return jnp.clip(q, self.arm_range[:, 0], self.arm_range[:, 1])
 
         def update(dk, q):
             pos, quat = self._hand_pose(dk)

@@ -35,7 +35,8 @@ IK_TOL_ROT = 0.02  # rad
 
 @dataclasses.dataclass(frozen=True)
 class ArmChain:
-    """What the host-side IK needs to know about the scene (the env's own indices)."""
+    """The scene's arm and hand indices, found by :func:`arm_chain` (the env's, the host IK's and
+    the dataset checks' one source)."""
 
     hand_site: int
     hand_body: int
@@ -44,7 +45,84 @@ class ArmChain:
     arm_range: np.ndarray  # [6, 2]
     hand_qpos: np.ndarray  # [5] actuated finger qpos addresses
     open_fingers: np.ndarray  # [5] finger joint values of the open hand
-    tip_sites: np.ndarray  # [5] fingertip sites
+    tip_sites: np.ndarray  # [5] fingertip sites (thumb, index, middle, ring, little)
+    arm_act: np.ndarray  # [6] arm actuators, in arm joint order
+    hand_act: np.ndarray  # [5] the other actuators: the hand's
+
+
+FINGERS = ("thumb", "index", "middle", "ring", "little")
+
+
+def arm_chain(m: mujoco.MjModel) -> ArmChain:
+    """The arm is every hinge/slide joint on the chain from the world to the hand site's body, each
+    driven by a joint actuator; the 5 other actuators are the hand's. FcgError names what a scene
+    lacks (sites ``hand`` and ``tip_<finger>``, 6 arm joints, their actuators, 5 hand actuators)."""
+
+    def ident(kind, name):
+        i = mujoco.mj_name2id(m, kind, name)
+        if i < 0:
+            raise FcgError(f"scene: no {kind.name.removeprefix('mjOBJ_').lower()} named '{name}'")
+        return i
+
+    hand_site = ident(mujoco.mjtObj.mjOBJ_SITE, "hand")
+    hand_body = int(m.site_bodyid[hand_site])
+    bodies, body = [], hand_body
+    while body > 0:
+        bodies.append(body)
+        body = int(m.body_parentid[body])
+    moving = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    arm = [
+        j
+        for b in reversed(bodies)
+        for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b])
+        if int(m.jnt_type[j]) in moving
+    ]
+    if len(arm) != 6:
+        raise FcgError(f"scene: the hand's kinematic chain has {len(arm)} arm joints, expected 6")
+    joint_act = {
+        int(m.actuator_trnid[a, 0]): a
+        for a in range(m.nu)
+        if int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+    }
+    missing = [int(j) for j in arm if int(j) not in joint_act]
+    if missing:
+        raise FcgError(f"scene: arm joints {missing} have no joint actuator")
+    arm_act = np.array([joint_act[int(j)] for j in arm])
+    hand_act = np.array([a for a in range(m.nu) if a not in set(arm_act.tolist())])
+    if len(hand_act) != 5:
+        raise FcgError(f"scene: expected 5 hand actuators, found {len(hand_act)}")
+    arm = np.array(arm)
+    return ArmChain(
+        hand_site=hand_site, hand_body=hand_body, arm_qpos=m.jnt_qposadr[arm], arm_dof=m.jnt_dofadr[arm],
+        arm_range=m.jnt_range[arm].astype(np.float32), hand_qpos=m.jnt_qposadr[m.actuator_trnid[hand_act, 0]],
+        open_fingers=m.actuator_ctrlrange[hand_act, 0].astype(np.float32),
+        tip_sites=np.array([ident(mujoco.mjtObj.mjOBJ_SITE, f"tip_{f}") for f in FINGERS]),
+        arm_act=arm_act, hand_act=hand_act,
+    )  # fmt: skip
+
+
+def is_ur5e_arm(m: mujoco.MjModel, chain: ArmChain, base_pos, samples: int = 16, tol: float = 1e-5) -> bool:
+    """Whether ``fcg.robot.kinematics`` (the UR5e's DH chain in closed form) is this scene's arm:
+    the same joint limits, and the hand site's pose from MuJoCo and from the DH chain agree to
+    ``tol`` at ``samples`` random joint configurations. The env then solves IK and |det J| in
+    closed form instead of an MJX kinematics pass per IK iteration."""
+    from fcg.robot import kinematics
+    from fcg.robot.model import ARM_RANGE
+
+    if chain.arm_range.shape != ARM_RANGE.shape or not np.allclose(chain.arm_range, ARM_RANGE, atol=1e-6):
+        return False
+    d = mujoco.MjData(m)
+    for q in np.random.default_rng(0).uniform(ARM_RANGE[:, 0], ARM_RANGE[:, 1], (samples, 6)):
+        d.qpos[:] = m.qpos0
+        d.qpos[chain.arm_qpos] = q
+        mujoco.mj_kinematics(m, d)
+        pos, rot = kinematics.hand_pose(np.asarray(q, np.float64), np.asarray(base_pos, np.float64))
+        if (
+            np.abs(np.asarray(pos) - d.site_xpos[chain.hand_site]).max() > tol
+            or np.abs(np.asarray(rot) - d.site_xmat[chain.hand_site].reshape(3, 3)).max() > tol
+        ):
+            return False
+    return True
 
 
 def _hand_pose(m: mujoco.MjModel, d: mujoco.MjData, chain: ArmChain) -> tuple[np.ndarray, np.ndarray]:
