@@ -7,5 +7,5 @@ R=$PWD; cd /tmp; nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 CAP="--set env.max_geom_pairs=12 --set env.max_contact_points=48"
 b() { tag=$1; shift; echo "== $tag"; timeout ${T:-150} python3 -m fcg bench env --dataset $R/.data/paper --steps 30 \
   --out $OUT/bench-$tag.json "$@" 2>&1 | grep -E "compile|steps_per_s|memory|nan|device  " ; }
-b cap-16k --envs 16384 $CAP
-T=115 b cap-4k --envs 4096 $CAP
+b cap-16k --envs 16384 $CAP ${EXTRA:-}
+[ -z "${ONLY16:-}" ] && T=115 b cap-4k --envs 4096 $CAP ${EXTRA:-}
