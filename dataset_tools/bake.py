@@ -47,7 +47,8 @@ STEP_MODULES = {
         "fcg.dataset_tools.decompose", "fcg.dataset_tools.collision", "fcg.dataset_tools.sdf",
     ),
     # generated meshes, parts and grasps: the generators, the grasp annotator and the hand it uses
-    "generated": ("fcg.dataset_tools.generators", "fcg.dataset_tools.grasps", "fcg.robot.hand"),
+    "generated": ("fcg.dataset_tools.generators", "fcg.dataset_tools.grasps", "fcg.robot.hand",
+                  "fcg.dataset_tools.grip", "fcg.robot.model", "fcg.robot.scene", "fcg.env.scripted"),
 }  # fmt: skip
 HASHED_ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz")  # grasps.json may be re-annotated later
 
@@ -164,12 +165,13 @@ def write_instance(
     meta: dict,
     config: DatasetConfig,
     bake_key: str,
-    write_grasps: Callable[[Path], None] | None = None,
+    write_grasps: Callable[[Path, np.ndarray], dict | None] | None = None,
 ) -> dict:
     """Bake one instance into ``folder`` atomically; reuse the old folder's artifacts whose keys match.
 
-    ``write_grasps(path)`` writes grasps.json; without it an existing grasps.json (an annotation)
-    is carried over.
+    ``write_grasps(path, hulls)`` writes grasps.json (it may test them on the collision hulls) and
+    returns a report stored as meta.json ``grip`` (or None); without it an existing grasps.json (an
+    annotation) is carried over.
     """
     previous = _meta_or_empty(folder)
     name = folder.name
@@ -214,8 +216,9 @@ def write_instance(
         else:
             grid = compute_sdf(mesh, config.sdf.resolution, config.sdf.padding)
             save_sdf(tmp / "sdf.npz", grid)
+        grip = None
         if write_grasps is not None:
-            write_grasps(tmp / GRASPS)
+            grip = write_grasps(tmp / GRASPS, hulls)
         elif (folder / GRASPS).exists():
             shutil.copy2(folder / GRASPS, tmp / GRASPS)
         full = {
@@ -231,6 +234,7 @@ def write_instance(
                 "voxel_size": grid.voxel_size,
                 "origin": grid.origin.tolist(),
             },
+            **({"grip": grip} if grip is not None else {}),
             "bake_key": bake_key,
             "artifact_keys": keys,
             "artifact_sha256": {f: sha256_path(tmp / f) for f in HASHED_ARTIFACTS},
@@ -265,7 +269,7 @@ def split_of(index: int, config: DatasetConfig) -> str:
 def bake_generated(category: str, index: int, config_json: str, root: str) -> dict:
     """Generate and bake one instance (runs in a worker process)."""
     from fcg.dataset_tools.generators import generate
-    from fcg.dataset_tools.grasps import auto_grasps, save_grasps
+    from fcg.dataset_tools.grasps import checked_grasps, save_grasps
 
     config = DatasetConfig.model_validate_json(config_json)
     started = time.perf_counter()
@@ -280,15 +284,21 @@ def bake_generated(category: str, index: int, config_json: str, root: str) -> di
         "source_sha256": mesh_hash(obj.mesh),
         "parts": obj.parts,
     }
-    grasps = auto_grasps(obj)
+
+    def write_grasps(path: Path, hulls: np.ndarray) -> dict:
+        grasps, grip = checked_grasps(obj, hulls)
+        save_grasps(path, grasps)
+        return grip
+
     full = write_instance(
         Path(root) / category / obj.instance_id, obj.mesh, meta, config,
-        generated_key(category, index, split, config), lambda path: save_grasps(path, grasps),
+        generated_key(category, index, split, config), write_grasps,
     )  # fmt: skip
     return {
         "id": obj.instance_id,
         "seconds": round(time.perf_counter() - started, 2),
         "collision": full["collision"],
+        "grip_ok": full["grip"]["ok"],
     }
 
 
@@ -354,6 +364,7 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
         "rebaked_imported": rebaked,
         "skipped": skipped,
         "failed": failed,
+        "grip_failed": sorted(b["id"] for b in baked if not b["grip_ok"]),
         "seconds": round(time.perf_counter() - started, 2),
     }
 

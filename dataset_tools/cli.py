@@ -78,6 +78,11 @@ def bake(
         f"baked {len(summary['baked'])}, up to date {len(summary['skipped'])}, "
         f"imported re-baked {len(summary['rebaked_imported'])}, failed {len(summary['failed'])} in {summary['seconds']:.1f} s"
     )
+    if summary["grip_failed"]:
+        err_console.print(
+            f"[yellow]warning:[/] no automatic grasp of {', '.join(summary['grip_failed'])} holds the object "
+            "and is reached in the grip test (meta.json 'grip'; python -m fcg.dataset_tools.grip shows why)"
+        )
     if summary["failed"]:
         raise DatasetError("; ".join(f"{k}: {v}" for k, v in summary["failed"].items()))
 

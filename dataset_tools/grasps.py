@@ -405,8 +405,11 @@ def _close_digits(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints
     """Close middle, ring+little and thumb of N candidate hands until contact.
 
     ``frames`` [N, 3, 3], ``pos`` [N, 3], ``joints`` [N, 5] (index set). Returns the closed joints
-    [N, 5] and contact flags [N, 3] (middle, ring_little, thumb). The thumb takes the largest of
-    7 oppositions whose open thumb does not penetrate and whose flexion reaches contact."""
+    [N, 5], contact flags [N, 3] (middle, ring_little, thumb) and the thumb's alternatives
+    ``(oppositions [O], contact flexion [N, O], open thumb clear [N, O])``. The thumb takes the
+    largest of 7 oppositions whose open thumb does not penetrate and whose flexion reaches contact;
+    every opposition whose open thumb is clear is an alternative the grip test
+    (:func:`checked_grasps`) may try instead (at its contact flexion, else open)."""
     lim = hand.ACTUATED_RANGE
     out = joints.copy()
     n = len(joints)
@@ -434,7 +437,9 @@ def _close_digits(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints
     out[:, 0] = np.where(usable.any(axis=1), oppositions[choice], lim[0, 0])
     out[:, 1] = np.where(usable.any(axis=1), flex[rows, choice], lim[1, 0])
     contacts[:, 2] = usable.any(axis=1)
-    return out, contacts
+    # alternatives: every opposition whose open thumb stays out of the object, touching or not (the
+    # eval's close flexes it anyway; the grip test judges)
+    return out, contacts, (oppositions, flex, clear[..., 0] >= -CONTACT_TOLERANCE)
 
 
 def hand_mesh_clearance(mesh, frame: np.ndarray, pos: np.ndarray, joints: np.ndarray) -> dict[str, float]:
@@ -470,8 +475,8 @@ def _pitched(frames: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return frames[:, None] @ Rotation.from_rotvec(np.outer(angles, [1.0, 0.0, 0.0])).as_matrix()[None]
 
 
-def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]:
-    """Hand pose and joint targets with the index fingertip exactly on its target.
+def explicit_candidates(obj: GeneratedObject) -> list[tuple[ExplicitGrasp, dict[str, Any]]]:
+    """Hand poses and joint targets with the index fingertip exactly on its target, best first.
 
     1. Scan the hand's roll about :func:`functional_axis` (from the nominal
        :func:`functional_frame`, within ``ROLL_LIMIT_DEG``), its pitch about the finger axis (within
@@ -484,14 +489,16 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
        within ``PALM_CONTACT_BAND`` of the object.
     2. For every candidate close the middle, ring+little and thumb until they touch
        (:func:`_close_digits`).
-    3. Keep the candidate whose closed hand stays ``TABLE_MARGIN`` above the table, then without a
-       digit deeper than ``PENETRATION_LIMIT`` in the object, with the most digits in contact,
-       then the palm closest to ``PALM_CLEARANCE`` (small penalties favour the nominal roll, no
-       pitch and no slide).
+    3. Rank the candidates whose closed hand stays ``TABLE_MARGIN`` above the table: first those
+       without a digit deeper than ``PENETRATION_LIMIT`` in the object, then the most digits in
+       contact, then the palm closest to ``PALM_CLEARANCE`` (small penalties favour the nominal
+       roll, no pitch and no slide). Each palm candidate comes with its default thumb (the largest
+       usable opposition) followed by its other usable thumb oppositions (``thumb_variant`` > 0).
     If no candidate has the palm near the object, the closest feasible palms are used; if none
-    clears the table, :class:`DatasetError` names the instance. Returns the grasp and a report:
-    roll, pitch, slide, palm gap, index tip error, contacts, worst digit clearance, table clearance
-    (explicit and constraint hand), and the index target.
+    clears the table, :class:`DatasetError` names the instance. Returns ``[(grasp, report)]``; a
+    report holds roll, pitch, slide, palm gap, index tip error, contacts, worst digit clearance,
+    table clearance (explicit and constraint hand), the index target, ``palm_rank`` and
+    ``thumb_variant``. Geometry only: :func:`checked_grasps` tries them in physics.
     """
     surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
     table_z = float(obj.mesh.bounds[0][2])
@@ -545,37 +552,65 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
             "without penetrating"
         )
     near = near[np.argsort(c_cost[near])[:MAX_CANDIDATES]]
-    closed, contacts = _close_digits(surface, c_frames[near], c_pos[near], c_joints[near])
+    closed, contacts, (oppositions, thumb_flex, usable) = _close_digits(
+        surface, c_frames[near], c_pos[near], c_joints[near]
+    )
     worst = _capsule_clearance(surface, c_frames[near], c_pos[near], closed, range(5)).min(axis=1)
     penetrating = worst < -PENETRATION_LIMIT  # e.g. a digit already inside the object when open
     in_table = hand_table_clearance(c_frames[near], c_pos[near], closed, table_z) < TABLE_MARGIN
-    k = int(np.lexsort((c_cost[near], -contacts.sum(axis=1), penetrating, in_table))[0])
-    if in_table[k]:
+    order = np.lexsort((c_cost[near], -contacts.sum(axis=1), penetrating, in_table))
+    if in_table[order[0]]:
         raise DatasetError(
             f"{obj.instance_id}: every closed functional grasp puts the hand less than "
             f"{TABLE_MARGIN * 1000:.0f} mm above the table with the object upright"
         )
-    n = near[k]
-    frame, hand_pos, best = c_frames[n], c_pos[n], closed[k]
-    target = targets[s_[n]]
+    out = []
+    for k in order[~in_table[order]]:
+        n = near[k]
+        frame, hand_pos = c_frames[n], c_pos[n]
+        target = targets[s_[n]]
+        open_pos_n = open_pos[r[n], t[n], s_[n]]
+        # the default thumb first, then the other usable oppositions (largest first)
+        thumbs = [closed[k]] + [
+            np.concatenate(
+                [
+                    [oppositions[o], thumb_flex[k, o] if thumb_flex[k, o] < lim[1, 1] else lim[1, 0]],
+                    closed[k, 2:],
+                ]
+            )
+            for o in np.flatnonzero(usable[k])
+            if not np.isclose(oppositions[o], closed[k, 0])
+        ]
+        for variant, joints in enumerate(thumbs):
+            if variant and hand_table_clearance(frame, hand_pos, joints, table_z) < TABLE_MARGIN:
+                continue
+            out.append(_candidate(surface, obj, frame, hand_pos, joints, target, open_pos_n, table_z, {
+                "roll_deg": float(np.degrees(rolls[r[n]])),
+                "pitch_deg": float(np.degrees(pitches[t[n]])),
+                "slide": float(slides[s_[n]]),
+                "palm_gap": float(gap[n]),
+                "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
+                "palm_rank": int(np.flatnonzero(order == k)[0]),
+                "thumb_variant": variant,
+            }))  # fmt: skip
+    return out
 
-    tip = frame @ hand.finger_points(best)["tip"][_INDEX] + hand_pos
+
+def _candidate(surface, obj, frame, hand_pos, joints, target, open_pos, table_z, report):
+    """One explicit grasp and its report (see :func:`explicit_candidates`)."""
+    tip = frame @ hand.finger_points(joints)["tip"][_INDEX] + hand_pos
     report = {
-        "roll_deg": float(np.degrees(rolls[r[n]])),
-        "pitch_deg": float(np.degrees(pitches[t[n]])),
-        "slide": float(slides[s_[n]]),
-        "palm_gap": float(gap[n]),
+        **report,
         "index_tip_error": float(np.linalg.norm(tip - target)),
-        "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
-        "min_clearance": float(_capsule_clearance(surface, frame, hand_pos, best, range(5)).min()),
-        "table_clearance": float(hand_table_clearance(frame, hand_pos, best, table_z)),
+        "min_clearance": float(_capsule_clearance(surface, frame, hand_pos, joints, range(5)).min()),
+        "table_clearance": float(hand_table_clearance(frame, hand_pos, joints, table_z)),
         "constraint_table_clearance": float(
-            hand_table_clearance(frame, open_pos[r[n], t[n], s_[n]], open_hand_joints(), table_z)
+            hand_table_clearance(frame, open_pos, open_hand_joints(), table_z)
         ),
         "approach_table_clearance": float(
             min(
                 approach_table_clearance(frame, hand_pos, table_z),
-                approach_table_clearance(frame, open_pos[r[n], t[n], s_[n]], table_z),
+                approach_table_clearance(frame, open_pos, table_z),
             )
         ),
         "index_target": [float(v) for v in target],
@@ -583,18 +618,43 @@ def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]
     grasp = ExplicitGrasp(
         hand_pos=tuple(float(v) for v in hand_pos),
         hand_quat=quat_from_frame(frame),
-        joints=tuple(float(v) for v in best),
+        joints=tuple(float(v) for v in joints),
     )
     return grasp, report
 
 
-def auto_grasps(obj: GeneratedObject) -> Grasps:
-    """Both annotations of a generated instance, validated against its bounding box. The
+def explicit_grasp(obj: GeneratedObject) -> tuple[ExplicitGrasp, dict[str, Any]]:
+    """The best-ranked of :func:`explicit_candidates` (geometry only, no physics)."""
+    return explicit_candidates(obj)[0]
+
+
+def _both(obj: GeneratedObject, explicit: ExplicitGrasp, report: dict) -> Grasps:
+    """Both annotations from one explicit grasp, validated against the bounding box. The
     constraint's orientation is the explicit grasp's, so a hand configuration meeting it exists."""
-    explicit, report = explicit_grasp(obj)
     constraint = ConstraintGrasp(index_tip=tuple(report["index_target"]), hand_quat=explicit.hand_quat)
     grasps = Grasps(explicit=explicit, constraint=constraint)
     return parse_grasps(grasps.to_dict(), obj.instance_id, (obj.mesh.bounds[0], obj.mesh.bounds[1]))
+
+
+def auto_grasps(obj: GeneratedObject) -> Grasps:
+    """Both annotations of a generated instance from the best-ranked geometric candidate (no
+    physics; the bake uses :func:`checked_grasps`)."""
+    return _both(obj, *explicit_grasp(obj))
+
+
+def checked_grasps(obj: GeneratedObject, hulls: np.ndarray, config=None) -> tuple[Grasps, dict[str, Any]]:
+    """Both annotations from the first geometric candidate that holds and is reached in physics
+    (:func:`fcg.dataset_tools.grip.select_grasp`: eval mode's close-and-lift at the category's
+    heavy mass, the reference controller's approach from the stage-1 start), with the grip
+    report (``ok`` False: no candidate tried passed both; the best one is kept and the bake
+    records the failure in meta.json ``grip``, which ``fcg dataset validate`` reports)."""
+    from fcg.dataset_tools.grip import select_grasp
+
+    candidates = explicit_candidates(obj)
+    index, report = select_grasp([g for g, _ in candidates], hulls, obj.category, config)
+    grasp, geometry = candidates[index]
+    report = {**report, "palm_rank": geometry["palm_rank"], "thumb_variant": geometry["thumb_variant"]}
+    return _both(obj, grasp, geometry), report
 
 
 __all__ = [
@@ -606,6 +666,8 @@ __all__ = [
     "Grasps",
     "approach_table_clearance",
     "auto_grasps",
+    "checked_grasps",
+    "explicit_candidates",
     "functional_axis",
     "index_target",
     "explicit_grasp",

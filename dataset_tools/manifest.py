@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +64,7 @@ def build_manifest(root: Path, name: str, settings: dict) -> dict:
             "source": meta["source"],
             "path": f"{folder.parent.name}/{folder.name}",
             "artifacts": {f: sha256_path(folder / f) for f in files},
+            **({"grip_ok": bool(meta["grip"]["ok"])} if "grip" in meta else {}),
         }
         splits.setdefault(meta["split"], []).append(folder.name)
     categories = sorted({entry["category"] for entry in instances.values()})
@@ -133,6 +135,23 @@ def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
     ]
 
 
+def _grip_problem(grip: dict) -> str:
+    """The bake's grip test failed (meta.json ``grip``, ``fcg.dataset_tools.grip.select_grasp``)."""
+    h, r = grip["hold"], grip["reach"]
+    why = []
+    if not h["holds"]:
+        why.append(
+            f"drops or slips in the close-and-lift test at {h['mass']:.2f} kg (object risen "
+            f"{h['lifted'] * 1000:.0f} mm, slip {h['slip_pos'] * 1000:.0f} mm / {math.degrees(h['slip_rot']):.0f} deg)"
+        )
+    if not r["reached"]:
+        why.append(
+            f"is not reached from the stage-1 start (object pushed {r['push'] * 1000:.0f} mm, "
+            f"closest {r['dpos'] * 1000:.0f} mm)"
+        )
+    return f"{GRASPS}: the explicit target grasp {' and '.join(why)}; best of {grip['tried']} tried"
+
+
 def validate(root: Path) -> tuple[dict, list[Problem]]:
     """(manifest, problems). Problems: missing or tampered artifacts, wrong collision shape, bad
     SDF, incomplete meta, no grasp annotation, a target hand in the table with the object upright
@@ -175,6 +194,8 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                     grasps = load_grasps(folder / GRASPS, bounds=(meta["bbox_min"], meta["bbox_max"]))
                     for reason in _grasps_in_table(folder, meta, grasps):
                         bad(reason)
+                    if "grip" in meta and not meta["grip"]["ok"]:
+                        bad(_grip_problem(meta["grip"]))
             except DatasetError as exc:
                 bad(str(exc))
         if (folder / "collision.npz").exists():

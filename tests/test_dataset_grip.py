@@ -1,0 +1,130 @@
+"""The grip check (fcg.dataset_tools.grip): its pieces on a box object in the real robot scene
+(CPU MuJoCo), and the default generator's grasps (slow)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fcg.config import Config
+from fcg.dataset_tools import grip
+from fcg.dataset_tools.manifest import _grip_problem
+from fcg.utils.quat import quat_conj, quat_mul, quat_rotate
+
+HALF = np.array([0.03, 0.03, 0.05])  # box 6 x 6 x 10 cm, object frame centred
+BOX = np.array([[[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]]) * HALF
+PALM_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # hand z (palm normal) = -z, hand x = +x (object frame)
+OPEN = np.zeros(5)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return grip.GripScene(BOX, 0.3, Config())
+
+
+def test_heavy_mass_is_mean_plus_clip_sigma_std():
+    cfg = Config()
+    assert grip.heavy_mass("drill", cfg) == pytest.approx(1.4 + 3 * 0.2)
+    assert grip.heavy_mass("mug", cfg) == pytest.approx(0.3 + 3 * 0.07)
+
+
+@pytest.mark.parametrize("angle", [0.0, math.pi / 2, math.pi])
+def test_quat_distance_is_the_rotation_angle(angle):
+    q = np.array([math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)])
+    assert grip._quat_distance(q, np.array([1.0, 0, 0, 0])) == pytest.approx(angle, abs=1e-6)
+
+
+def test_place_puts_the_hand_on_the_target_in_the_object_frame(scene):
+    target = np.array([0.0, 0.0, 0.2])
+    scene.target_joints = OPEN
+    res_pos, res_rot = scene.place(target, PALM_DOWN, 0.0, OPEN)
+    assert res_pos < 1e-3 and res_rot < 0.02
+    dpos, dhr, dhj = scene.errors()
+    assert dpos < 1e-3 and dhr < 0.02 and dhj < 1e-9
+    assert scene.clearance() == pytest.approx(0.002, abs=1e-4)  # the env's DROP_CLEARANCE
+
+
+def test_one_control_step_moves_the_hand_by_the_pose_action(scene):
+    """A full +x action moves the hand v_max * dt (1 m/s / 30 Hz = 33 mm) minus the PD lag."""
+    scene.target_joints = OPEN
+    scene.place(np.array([0.0, 0.0, 0.25]), PALM_DOWN, 0.0, OPEN)
+    start, quat = scene.hand_pose()
+    for _ in range(5):
+        scene.step(np.array([1.0, 0, 0, 0, 0, 0]), OPEN)
+    moved, turned = scene.hand_pose()
+    assert 0.08 < moved[0] - start[0] < 0.17
+    assert abs(moved[1] - start[1]) < 0.005 and abs(moved[2] - start[2]) < 0.005
+    assert grip._quat_distance(turned, quat) < 0.05
+
+
+def test_hovering_hand_does_not_hold(scene):
+    """Hand 15 cm above the box top: closing and lifting leave the object on the table."""
+    result = grip.hold_test(scene, np.array([0.0, 0.0, 0.2]), PALM_DOWN, OPEN, 0.3)
+    assert not result.holds
+    assert abs(result.lifted) < 0.003  # still on the table (it dropped its 2 mm start clearance)
+    assert result.slip_pos == pytest.approx(0.15, abs=0.01)  # the hand went up without it
+
+
+def test_free_approach_is_reached_without_pushing(scene):
+    result = grip.reach_test(scene, np.array([0.0, 0.0, 0.2]), PALM_DOWN, OPEN)
+    assert result.reached and result.steps < 40
+    assert result.push < 1e-3
+
+
+def test_target_inside_the_object_is_not_reached(scene):
+    """Palm at the box centre: the approach pushes the box away (or never gets there)."""
+    result = grip.reach_test(scene, np.array([0.0, 0.0, 0.0]), PALM_DOWN, OPEN)
+    assert not result.reached
+    assert result.push > grip.REACH_PUSH_LIMIT or result.dpos > 0.01
+
+
+def test_select_grasp_keeps_the_best_failing_candidate_and_says_so():
+    class G:
+        def __init__(self, z):
+            self.hand_pos, self.hand_quat, self.joints = (0.0, 0.0, z), tuple(PALM_DOWN), tuple(OPEN)
+
+    index, report = grip.select_grasp([G(0.2), G(0.25)], BOX, "mug", Config(), max_trials=2)
+    assert not report["ok"] and report["tried"] == 2 and report["held"] == 0
+    assert index in (0, 1) and report["reach"]["reached"]  # the kept one's approach is still tested
+
+
+def test_grip_problem_names_both_failures():
+    report = {"ok": False, "tried": 8,
+              "hold": {"holds": False, "lifted": 0.0, "slip_pos": 0.15, "slip_rot": 0.1, "mass": 2.0},
+              "reach": {"reached": False, "push": 0.16, "dpos": 0.03}}  # fmt: skip
+    text = _grip_problem(report)
+    assert "2.00 kg" in text and "pushed 160 mm" in text and "best of 8" in text
+
+
+def test_object_frame_errors_follow_the_object(scene):
+    """Moving the object (not the hand) changes D_hp by the same amount."""
+    scene.target_joints = OPEN
+    scene.place(np.array([0.0, 0.0, 0.2]), PALM_DOWN, 0.0, OPEN)
+    scene.d.qpos[scene.obj_qpos] += 0.03
+    import mujoco
+
+    mujoco.mj_forward(scene.m, scene.d)
+    assert scene.errors()[0] == pytest.approx(0.03, abs=1e-3)
+    o_pos, o_quat = scene.object_pose()
+    local = quat_rotate(quat_conj(o_quat), scene.d.site_xpos[scene.chain.hand_site] - o_pos)
+    assert np.linalg.norm(local - [0.0, 0.0, 0.2]) == pytest.approx(0.03, abs=1e-3)
+    assert quat_mul(o_quat, quat_conj(o_quat))[0] == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured: no automatic grasp holds yet (docs/dataset.md, grip check)")
+@pytest.mark.parametrize("category", ["drill", "spray_bottle", "mug"])
+def test_default_generator_grasp_holds_and_is_reached(category):
+    from fcg.dataset_tools.collision import batchable_hulls
+    from fcg.dataset_tools.decompose import decompose
+    from fcg.dataset_tools.generators import generate
+    from fcg.dataset_tools.grasps import checked_grasps
+
+    cfg = Config()
+    obj = generate(category, 0, 0)
+    raw = decompose(obj.mesh, cfg.dataset.coacd)
+    hulls = batchable_hulls(
+        raw, cfg.dataset.collision.hulls_per_object, cfg.dataset.collision.vertices_per_hull
+    )
+    _, report = checked_grasps(obj, hulls, cfg)
+    assert report["ok"], report
