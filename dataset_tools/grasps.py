@@ -327,6 +327,29 @@ class _Surface:
         return dist.reshape(np.shape(points)[:-1])
 
 
+class _HullSurface:
+    """Signed distance to the union of convex hulls ``[K, V, 3]`` (the physics' collision shape):
+    the smallest of the per-hull signed distances (exact outside; negative inside any hull)."""
+
+    def __init__(self, hulls: np.ndarray):
+        from scipy.spatial import ConvexHull
+
+        self.parts = []
+        for points in np.asarray(hulls, dtype=np.float64):
+            hull = ConvexHull(points)
+            faces = hull.simplices.copy()
+            centre = points[hull.vertices].mean(axis=0)
+            normals = np.cross(
+                points[faces[:, 1]] - points[faces[:, 0]], points[faces[:, 2]] - points[faces[:, 0]]
+            )
+            flip = np.einsum("ij,ij->i", normals, points[faces[:, 0]] - centre) < 0  # outward winding
+            faces[flip] = faces[flip][:, ::-1]
+            self.parts.append(_Surface(points, faces))
+
+    def __call__(self, points: np.ndarray) -> np.ndarray:
+        return np.min([part(points) for part in self.parts], axis=0)
+
+
 # The palm box as a grid of points on its front (palm surface) and back faces, hand frame.
 _PALM_GRID = np.array(
     [
@@ -475,8 +498,13 @@ def _pitched(frames: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return frames[:, None] @ Rotation.from_rotvec(np.outer(angles, [1.0, 0.0, 0.0])).as_matrix()[None]
 
 
-def explicit_candidates(obj: GeneratedObject) -> list[tuple[ExplicitGrasp, dict[str, Any]]]:
+def explicit_candidates(
+    obj: GeneratedObject, hulls: np.ndarray | None = None
+) -> list[tuple[ExplicitGrasp, dict[str, Any]]]:
     """Hand poses and joint targets with the index fingertip exactly on its target, best first.
+    Digits and palm are placed against the visual mesh, or with ``hulls`` against the collision
+    hulls the physics uses (a hull is the convex hull of at most V mesh vertices, so it lies
+    inside the mesh: fingers closed to the mesh would not touch it).
 
     1. Scan the hand's roll about :func:`functional_axis` (from the nominal
        :func:`functional_frame`, within ``ROLL_LIMIT_DEG``), its pitch about the finger axis (within
@@ -500,8 +528,10 @@ def explicit_candidates(obj: GeneratedObject) -> list[tuple[ExplicitGrasp, dict[
     table clearance (explicit and constraint hand), the index target, ``palm_rank`` and
     ``thumb_variant``. Geometry only: :func:`checked_grasps` tries them in physics.
     """
-    surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
-    table_z = float(obj.mesh.bounds[0][2])
+    if hulls is None:
+        surface, table_z = _Surface(obj.mesh.vertices, obj.mesh.faces), float(obj.mesh.bounds[0][2])
+    else:  # what the physics touches, standing on its lowest hull vertex as the env stands it
+        surface, table_z = _HullSurface(hulls), float(np.asarray(hulls)[..., 2].min())
     lim = hand.ACTUATED_RANGE
     i_index = hand.ACTUATED.index("index")
     q_grid = np.linspace(lim[i_index, 0], lim[i_index, 1], 31)
@@ -643,18 +673,26 @@ def auto_grasps(obj: GeneratedObject) -> Grasps:
 
 
 def checked_grasps(obj: GeneratedObject, hulls: np.ndarray, config=None) -> tuple[Grasps, dict[str, Any]]:
-    """Both annotations from the first geometric candidate that holds and is reached in physics
+    """Both annotations from the first geometric candidate (placed against the collision hulls,
+    then against the visual mesh) that holds and is reached in physics
     (:func:`fcg.dataset_tools.grip.select_grasp`: eval mode's close-and-lift at the category's
     heavy mass, the reference controller's approach from the stage-1 start), with the grip
     report (``ok`` False: no candidate tried passed both; the best one is kept and the bake
     records the failure in meta.json ``grip``, which ``fcg dataset validate`` reports)."""
     from fcg.dataset_tools.grip import select_grasp
 
-    candidates = explicit_candidates(obj)
+    candidates, errors = [], []
+    for surface, shape in (("hulls", hulls), ("mesh", None)):  # what the physics touches first
+        try:
+            candidates += [(g, {**r, "surface": surface}) for g, r in explicit_candidates(obj, shape)]
+        except DatasetError as exc:  # e.g. the trigger's target inside a hull: the mesh's may still do
+            errors.append(f"{surface}: {exc}")
+    if not candidates:
+        raise DatasetError("; ".join(errors))
     index, report = select_grasp([g for g, _ in candidates], hulls, obj.category, config)
     grasp, geometry = candidates[index]
-    report = {**report, "palm_rank": geometry["palm_rank"], "thumb_variant": geometry["thumb_variant"]}
-    return _both(obj, grasp, geometry), report
+    keys = ("palm_rank", "thumb_variant", "surface")
+    return _both(obj, grasp, geometry), {**report, **{k: geometry[k] for k in keys}}
 
 
 __all__ = [

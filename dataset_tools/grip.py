@@ -45,9 +45,10 @@ class HoldResult:
     lifted: float  # object's lowest point above the table after the lift
     slip_pos: float  # hand position error vs. the target grasp, object frame, after the lift
     slip_rot: float  # hand rotation error vs. the target grasp after the lift
-    index_error: float  # index fingertip vs. the index tip the target grasp puts it at, after the lift
+    index_error: float  # index fingertip after the lift vs. where it was at the pre-grasp, object frame
     settle_push: float  # horizontal object displacement while the hand holds the pre-grasp before closing
     mass: float  # kg
+    functional: bool  # the paper's wording: lifted and the index tip still within the position tolerance
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,13 +235,16 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
         if scene.bad():
             break
     if scene.bad():
-        return HoldResult(False, float("nan"), float("nan"), float("nan"), float("nan"), settle_push, mass)
+        return HoldResult(
+            False, float("nan"), float("nan"), float("nan"), float("nan"), settle_push, mass, False
+        )
     dpos, dhr, _ = scene.errors()
     lifted = scene.clearance()
     held = bool(grasp_held(dpos, dhr, lifted, e.lift_height, e.lift_fraction, e.hold_position_tolerance,
                            e.hold_rotation_tolerance))  # fmt: skip
     index_error = float(np.linalg.norm(scene.index_tip_local() - index_goal))
-    return HoldResult(held, lifted, dpos, dhr, index_error, settle_push, mass)
+    functional = lifted >= e.lift_fraction * e.lift_height and index_error < e.hold_position_tolerance
+    return HoldResult(held, lifted, dpos, dhr, index_error, settle_push, mass, bool(functional))
 
 
 def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
@@ -301,22 +305,23 @@ def check_grasp(hulls: np.ndarray, category: str, hand_pos, hand_quat, joints,
                       reach_test(scene, hand_pos, hand_quat, joints))  # fmt: skip
 
 
-MAX_GRIP_TRIALS = 8  # candidates the close-and-lift test tries per instance (best-ranked first)
+MAX_GRIP_TRIALS = 24  # candidates the close-and-lift test tries per instance (best-ranked first)
 
 
 def _score(report: GripReport, config: Config) -> tuple:
-    """Ranking of tried grasps: both tests passed, then held, then the smaller slip (in tolerances)."""
+    """Ranking of tried grasps: both tests passed, then held, then held functionally
+    (:class:`HoldResult`), then reached, then the smaller slip (in tolerances)."""
     e = config.eval
     h = report.hold
     slip = h.slip_pos / e.hold_position_tolerance + h.slip_rot / e.hold_rotation_tolerance
-    return (report.ok, h.holds, report.reach.reached, -slip if np.isfinite(slip) else -np.inf)
+    return (report.ok, h.holds, h.functional, report.reach.reached, -slip if np.isfinite(slip) else -np.inf)
 
 
 def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config: Config | None = None,
                  max_trials: int = MAX_GRIP_TRIALS) -> tuple[int, dict]:  # fmt: skip
     """Index of the first of ``candidates`` (ExplicitGrasp-like, best-ranked first) that holds
     (:func:`hold_test`) and is reached (:func:`reach_test`), trying at most ``max_trials``; if
-    none passes, the best tried by :func:`_score`. Returns ``(index, report)`` with the report's
+    none holds, the least slipping tried one that is reached (else the least slipping). Returns ``(index, report)`` with the report's
     ``ok``, ``hold``, ``reach``, ``tried`` and ``held`` (how many of the tried held)."""
     config = Config() if config is None else config
     mass = heavy_mass(category, config)
@@ -329,10 +334,15 @@ def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config:
         results[i] = GripReport(hold, reach)
         if results[i].ok:
             break
-    best = max(results, key=lambda i: _score(results[i], config))
-    if not results[best].hold.holds:  # the reach of the kept grasp is reported even when it drops
-        g = candidates[best]
-        results[best] = GripReport(results[best].hold, reach_test(scene, g.hand_pos, g.hand_quat, g.joints))
+    ranked = sorted(results, key=lambda i: _score(results[i], config), reverse=True)
+    best = ranked[0]
+    if not results[best].hold.holds:  # none held: keep the least slipping one the approach reaches
+        for i in ranked:
+            g = candidates[i]
+            results[i] = GripReport(results[i].hold, reach_test(scene, g.hand_pos, g.hand_quat, g.joints))
+            if results[i].reach.reached:
+                best = i
+                break
     return best, {**results[best].to_dict(), "tried": len(results),
                   "held": sum(r.hold.holds for r in results.values())}  # fmt: skip
 
@@ -376,20 +386,22 @@ def _main(argv: Sequence[str] | None = None) -> int:
             reports[folder] = check_instance(folder)
             progress.advance(task)
     table = Table(title=f"grip check: {args.dataset}")
-    for col in ("instance", "holds", "lifted mm", "slip mm", "slip deg", "settle mm", "reach", "steps",
-                "push mm", "ok"):  # fmt: skip
+    for col in ("instance", "holds", "lifted mm", "slip mm", "slip deg", "index mm", "functional", "settle mm",
+                "reach", "steps", "push mm", "ok"):  # fmt: skip
         table.add_column(col, justify="right")
     per_category: dict[str, list[GripReport]] = {}
     for folder, rep in reports.items():
         h, r = rep.hold, rep.reach
         per_category.setdefault(folder.parent.name, []).append(rep)
         table.add_row(folder.name, "yes" if h.holds else "NO", f"{h.lifted * 1000:.0f}", f"{h.slip_pos * 1000:.1f}",
-                      f"{np.degrees(h.slip_rot):.1f}", f"{h.settle_push * 1000:.1f}", "yes" if r.reached else "NO",
+                      f"{np.degrees(h.slip_rot):.1f}", f"{h.index_error * 1000:.0f}", "yes" if h.functional else "no",
+                      f"{h.settle_push * 1000:.1f}", "yes" if r.reached else "NO",
                       str(r.steps), f"{r.push * 1000:.1f}", "ok" if rep.ok else "FAIL")  # fmt: skip
     console.print(table)
     for category, reps in per_category.items():
         n = len(reps)
         console.print(f"{category}: holds {sum(r.hold.holds for r in reps)}/{n}, "
+                      f"functional {sum(r.hold.functional for r in reps)}/{n}, "
                       f"reach {sum(r.reach.reached for r in reps)}/{n}, both {sum(r.ok for r in reps)}/{n}")  # fmt: skip
     return 0 if all(r.ok for r in reports.values()) else 1
 

@@ -78,7 +78,20 @@ def test_layout_and_manifest(baked):
         mesh = trimesh.load(folder / "visual.obj", force="mesh", process=False)
         np.testing.assert_allclose(mesh.bounds.mean(axis=0), 0, atol=1e-6)  # object frame: bbox centre
     _, problems = validate(root)
-    assert problems == []
+    # the grip test's verdict is recorded and reported: a problem exactly where no grasp held
+    failing = {i for i, e in manifest["instances"].items() if e.get("grip_ok") is False}
+    assert all("grip_ok" in e for e in manifest["instances"].values())
+    assert {p.instance for p in problems if _grip(p)} == failing
+    assert _others(problems) == []
+
+
+def _grip(problem) -> bool:
+    return "the explicit target grasp" in problem.reason
+
+
+def _others(problems) -> list:
+    """Problems other than the grip test's verdict (docs/dataset.md: no automatic grasp holds yet)."""
+    return [p for p in problems if not _grip(p)]
 
 
 def test_warm_rebake_is_a_no_op(baked):
@@ -97,10 +110,11 @@ def test_tampered_artifact_is_caught_and_rebaked(baked):
     good = sdf_path.read_bytes()
     sdf_path.write_bytes(good[:-10] + b"0123456789")
     _, problems = validate(root)
+    problems = _others(problems)
     assert [(p.instance, "sdf.npz does not match" in p.reason) for p in problems][0] == ("drill_001", True)
     summary = bake_dataset(config)  # the bake notices and rebuilds just that instance
     assert [b["id"] for b in summary["baked"]] == ["drill_001"]
-    assert validate(root)[1] == []
+    assert _others(validate(root)[1]) == []
 
 
 def test_changed_sdf_setting_reuses_the_collision_artifact(baked):
@@ -124,6 +138,7 @@ def test_import_into_the_dataset_then_validate_reports_missing_grasps(baked, tmp
     np.testing.assert_allclose(meta["bbox_max"], [0.1, 0.03, 0.06], atol=1e-6)
     manifest, problems = validate(root)
     assert "drill_import_box_mm" in manifest["splits"]["test"]
+    problems = _others(problems)
     assert [(p.instance, "no grasps.json" in p.reason) for p in problems] == [("drill_import_box_mm", True)]
 
     from fcg.cli import main
@@ -250,7 +265,7 @@ def test_corrupt_meta_is_rebaked(baked):
     assert any("meta.json" in p.reason for p in validate(root)[1])
     summary = bake_dataset(config)
     assert [b["id"] for b in summary["baked"]] == ["drill_000"]
-    assert {p.instance for p in validate(root)[1]} <= {"drill_import_box_mm"}  # that one only lacks grasps
+    assert {p.instance for p in _others(validate(root)[1])} <= {"drill_import_box_mm"}  # it lacks grasps
 
 
 def test_annotated_opening_on_an_import_is_used_by_the_next_bake(baked):

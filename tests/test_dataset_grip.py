@@ -128,3 +128,26 @@ def test_default_generator_grasp_holds_and_is_reached(category):
     )
     _, report = checked_grasps(obj, hulls, cfg)
     assert report["ok"], report
+
+
+def test_hull_surface_is_the_signed_distance_to_the_union():
+    from fcg.dataset_tools.grasps import _HullSurface
+
+    cube = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.5
+    surface = _HullSurface(np.stack([cube, cube + [2.0, 0.0, 0.0]]))
+    points = np.array([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [0, 0, 1.5], [4.0, 0, 0]])
+    np.testing.assert_allclose(surface(points), [-0.5, 0.5, -0.5, 1.0, 1.5], atol=1e-9)
+
+
+def test_score_prefers_held_then_functional_then_reached():
+    cfg = Config()
+
+    def rep(holds, functional, reached, slip):
+        hold = grip.HoldResult(holds, 0.1, slip, 0.0, 0.0, 0.0, 1.0, functional)
+        return grip.GripReport(hold, grip.ReachResult(reached, 10, 0.0, 0.0, 0.0, 0.0))
+
+    ranked = sorted([rep(False, False, True, 0.01), rep(False, True, False, 0.05), rep(True, True, False, 0.01),
+                     rep(False, False, True, 0.001)], key=lambda r: grip._score(r, cfg), reverse=True)  # fmt: skip
+    assert [(r.hold.holds, r.hold.functional, r.reach.reached, r.hold.slip_pos) for r in ranked] == [
+        (True, True, False, 0.01), (False, True, False, 0.05), (False, False, True, 0.001), (False, False, True, 0.01)
+    ]  # fmt: skip
