@@ -18,6 +18,13 @@ to the joint ranges) turns it into arm targets, ``env.substeps`` physics steps f
   target along the palm normal) until the r_T condition holds; reached iff it holds within
   ``env.episode_steps`` with the object moved less than ``REACH_PUSH_LIMIT``.
 
+Besides eval's verdict the hold test reports two looser readings (not used as ``ok``):
+``functional`` (risen, and the index tip within the hold position tolerance of where it was at
+the pre-grasp: the paper's "object stays in the hand and the index finger on the trigger") and
+``constraint_holds`` (risen, index tip within r_T's 1 cm and the hand within 0.15 rad: the
+constraint representation's success with the explicit grasp's hand, which both the constraint
+target and the scripted constraint controller use).
+
 ``python -m fcg.dataset_tools.grip DATASET`` runs both on every instance of a baked dataset.
 """
 
@@ -31,6 +38,7 @@ import mujoco
 import numpy as np
 
 from fcg.config import Config
+from fcg.robot import hand
 from fcg.utils.quat import quat_conj, quat_mul, quat_rotate
 
 REACH_PUSH_LIMIT = 0.01  # m: the approach may move the object less than this
@@ -49,6 +57,7 @@ class HoldResult:
     settle_push: float  # horizontal object displacement while the hand holds the pre-grasp before closing
     mass: float  # kg
     functional: bool  # the paper's wording: lifted and the index tip still within the position tolerance
+    constraint_holds: bool  # constraint r_T's tolerances after the lift: index tip < 1 cm, < 0.15 rad
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,18 +107,18 @@ class GripScene:
         self.hand_act = np.array([a for a in range(self.m.nu) if a not in set(self.arm_act.tolist())])
         self.hand_range = self.m.actuator_ctrlrange[self.hand_act]
         self.tip_index = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_SITE, "tip_index")
-        from fcg.robot import hand
-
         self.joint_qpos = np.array([self.m.jnt_qposadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, n)]
                                     for n in hand.JOINT_NAMES])  # fmt: skip
-        self._expand = hand.expand_joints
 
     # ------------------------------------------------------------ state
 
-    def place(self, target_pos: np.ndarray, target_quat: np.ndarray, offset: float, joints: np.ndarray):
+    def place(
+        self, target_pos, target_quat, offset: float, joints, target_joints=None
+    ) -> tuple[float, float]:
         """Object upright at the nominal start, the hand ``offset`` behind the target grasp
-        (object frame ``target_pos``, ``target_quat``) along its palm normal, fingers at
-        ``joints`` (5 actuated), everything at rest."""
+        (object frame ``target_pos``, ``target_quat``; joints ``target_joints``, default
+        ``joints``) along its palm normal, fingers at ``joints`` (5 actuated), everything at rest.
+        Returns the IK residual (m, rad)."""
         from fcg.env.env import DROP_CLEARANCE
         from fcg.env.starts import nominal_starts
         from fcg.robot.model import NEUTRAL_ARM_Q
@@ -122,13 +131,14 @@ class GripScene:
         d = self.d
         mujoco.mj_resetData(self.m, d)
         d.qpos[self.chain.arm_qpos] = start.arm_q[0]
-        d.qpos[self.joint_qpos] = self._expand(joints)
+        d.qpos[self.joint_qpos] = hand.expand_joints(joints)
         d.qpos[self.obj_qpos : self.obj_qpos + 3] = start.obj_pos[0]
         d.qpos[self.obj_qpos + 3 : self.obj_qpos + 7] = start.obj_quat[0]
         d.ctrl[self.arm_act] = start.arm_q[0]
         d.ctrl[self.hand_act] = joints
         mujoco.mj_forward(self.m, d)
         self.target_pos, self.target_quat = np.asarray(target_pos, float), np.asarray(target_quat, float)
+        self.target_joints = np.asarray(joints if target_joints is None else target_joints, float)
         return float(start.residual_pos[0]), float(start.residual_rot[0])
 
     def hand_pose(self, d: mujoco.MjData | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +226,6 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
 
     e = scene.cfg.eval
     joints = np.asarray(joints, float)
-    scene.target_joints = joints
     scene.place(hand_pos, hand_quat, 0.0, joints)
     start_obj = scene.object_pose()[0]
     hold_pos, hold_quat = scene.hand_pose()
@@ -243,8 +252,13 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
     held = bool(grasp_held(dpos, dhr, lifted, e.lift_height, e.lift_fraction, e.hold_position_tolerance,
                            e.hold_rotation_tolerance))  # fmt: skip
     index_error = float(np.linalg.norm(scene.index_tip_local() - index_goal))
-    functional = lifted >= e.lift_fraction * e.lift_height and index_error < e.hold_position_tolerance
-    return HoldResult(held, lifted, dpos, dhr, index_error, settle_push, mass, bool(functional))
+    risen = lifted >= e.lift_fraction * e.lift_height
+    functional = risen and index_error < e.hold_position_tolerance
+    r = scene.cfg.reward
+    constraint = risen and index_error < r.threshold_position and dhr < r.threshold_rotation
+    return HoldResult(
+        held, lifted, dpos, dhr, index_error, settle_push, mass, bool(functional), bool(constraint)
+    )
 
 
 def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
@@ -254,9 +268,8 @@ def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
 
     r, dt = scene.cfg.reward, scene.cfg.env.control_dt
     joints = np.asarray(joints, float)
-    scene.target_joints = joints
     open_fingers = scene.hand_range[:, 0].copy()
-    scene.place(hand_pos, hand_quat, NEAR_OFFSET, open_fingers)
+    scene.place(hand_pos, hand_quat, NEAR_OFFSET, open_fingers, joints)
     start_obj = scene.object_pose()[0]
     fingers = open_fingers
     push, best = 0.0, (np.inf, np.inf, np.inf)
@@ -386,7 +399,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
             reports[folder] = check_instance(folder)
             progress.advance(task)
     table = Table(title=f"grip check: {args.dataset}")
-    for col in ("instance", "holds", "lifted mm", "slip mm", "slip deg", "index mm", "functional", "settle mm",
+    for col in ("instance", "holds", "lifted mm", "slip mm", "slip deg", "index mm", "functional", "constr.", "settle mm",
                 "reach", "steps", "push mm", "ok"):  # fmt: skip
         table.add_column(col, justify="right")
     per_category: dict[str, list[GripReport]] = {}
@@ -395,6 +408,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         per_category.setdefault(folder.parent.name, []).append(rep)
         table.add_row(folder.name, "yes" if h.holds else "NO", f"{h.lifted * 1000:.0f}", f"{h.slip_pos * 1000:.1f}",
                       f"{np.degrees(h.slip_rot):.1f}", f"{h.index_error * 1000:.0f}", "yes" if h.functional else "no",
+                      "yes" if h.constraint_holds else "no",
                       f"{h.settle_push * 1000:.1f}", "yes" if r.reached else "NO",
                       str(r.steps), f"{r.push * 1000:.1f}", "ok" if rep.ok else "FAIL")  # fmt: skip
     console.print(table)
@@ -402,6 +416,7 @@ def _main(argv: Sequence[str] | None = None) -> int:
         n = len(reps)
         console.print(f"{category}: holds {sum(r.hold.holds for r in reps)}/{n}, "
                       f"functional {sum(r.hold.functional for r in reps)}/{n}, "
+                      f"constraint {sum(r.hold.constraint_holds for r in reps)}/{n}, "
                       f"reach {sum(r.reach.reached for r in reps)}/{n}, both {sum(r.ok for r in reps)}/{n}")  # fmt: skip
     return 0 if all(r.ok for r in reports.values()) else 1
 

@@ -36,7 +36,6 @@ def test_quat_distance_is_the_rotation_angle(angle):
 
 def test_place_puts_the_hand_on_the_target_in_the_object_frame(scene):
     target = np.array([0.0, 0.0, 0.2])
-    scene.target_joints = OPEN
     res_pos, res_rot = scene.place(target, PALM_DOWN, 0.0, OPEN)
     assert res_pos < 1e-3 and res_rot < 0.02
     dpos, dhr, dhj = scene.errors()
@@ -46,7 +45,6 @@ def test_place_puts_the_hand_on_the_target_in_the_object_frame(scene):
 
 def test_one_control_step_moves_the_hand_by_the_pose_action(scene):
     """A full +x action moves the hand v_max * dt (1 m/s / 30 Hz = 33 mm) minus the PD lag."""
-    scene.target_joints = OPEN
     scene.place(np.array([0.0, 0.0, 0.25]), PALM_DOWN, 0.0, OPEN)
     start, quat = scene.hand_pose()
     for _ in range(5):
@@ -98,7 +96,6 @@ def test_grip_problem_names_both_failures():
 
 def test_object_frame_errors_follow_the_object(scene):
     """Moving the object (not the hand) changes D_hp by the same amount."""
-    scene.target_joints = OPEN
     scene.place(np.array([0.0, 0.0, 0.2]), PALM_DOWN, 0.0, OPEN)
     scene.d.qpos[scene.obj_qpos] += 0.03
     import mujoco
@@ -143,7 +140,7 @@ def test_score_prefers_held_then_functional_then_reached():
     cfg = Config()
 
     def rep(holds, functional, reached, slip):
-        hold = grip.HoldResult(holds, 0.1, slip, 0.0, 0.0, 0.0, 1.0, functional)
+        hold = grip.HoldResult(holds, 0.1, slip, 0.0, 0.0, 0.0, 1.0, functional, False)
         return grip.GripReport(hold, grip.ReachResult(reached, 10, 0.0, 0.0, 0.0, 0.0))
 
     ranked = sorted([rep(False, False, True, 0.01), rep(False, True, False, 0.05), rep(True, True, False, 0.01),
