@@ -109,7 +109,11 @@ def test_object_frame_errors_follow_the_object(scene):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured: no automatic grasp holds yet (docs/dataset.md, grip check)")
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="measured: instance 0 of no category holds yet (docs/dataset.md)",
+)
 @pytest.mark.parametrize("category", ["drill", "spray_bottle", "mug"])
 def test_default_generator_grasp_holds_and_is_reached(category):
     from fcg.dataset_tools.collision import batchable_hulls
