@@ -217,8 +217,8 @@ def write_instance(
             grid = compute_sdf(mesh, config.sdf.resolution, config.sdf.padding)
             save_sdf(tmp / "sdf.npz", grid)
         grip = None
-        if write_grasps is not None:
-            grip = write_grasps(tmp / GRASPS, hulls)
+        if write_grasps is not None:  # tested on the hulls as stored (float32), as the env loads them
+            grip = write_grasps(tmp / GRASPS, collision_step.load_collision(tmp / "collision.npz"))
         elif (folder / GRASPS).exists():
             shutil.copy2(folder / GRASPS, tmp / GRASPS)
         full = {

@@ -123,13 +123,19 @@ def import_(
 
 
 @app.command()
-def validate(name: str = typer.Argument("builtin", help="dataset name or folder")) -> None:
+def validate(
+    name: str = typer.Argument("builtin", help="dataset name or folder"),
+    strict: bool = typer.Option(False, "--strict", help="warnings (grasps failing the grip test) are errors"),
+) -> None:
     """Check every instance has what training needs and every artifact matches its hash."""
     from fcg.dataset_tools.manifest import validate as run_validate
 
     root = _root_of(name)
-    manifest, problems = run_validate(root)
+    manifest, found = run_validate(root)
     total = len(manifest["instances"])
+    for warning in [p for p in found if p.warning and not strict]:
+        err_console.print(f"[yellow]warning[/] {warning.instance}: {warning.reason}")
+    problems = [p for p in found if strict or not p.warning]
     bad = sorted({p.instance for p in problems})
     for problem in problems:
         console.print(f"[red]bad[/] {problem.instance}: {problem.reason}")

@@ -103,6 +103,7 @@ def load_manifest(root: Path) -> dict:
 class Problem:
     instance: str
     reason: str
+    warning: bool = False  # trainable but flawed (a grasp that fails the grip test); not an error
 
 
 def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
@@ -195,7 +196,7 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                     for reason in _grasps_in_table(folder, meta, grasps):
                         bad(reason)
                     if "grip" in meta and not meta["grip"]["ok"]:
-                        bad(_grip_problem(meta["grip"]))
+                        problems.append(Problem(instance, _grip_problem(meta["grip"]), warning=True))
             except DatasetError as exc:
                 bad(str(exc))
         if (folder / "collision.npz").exists():

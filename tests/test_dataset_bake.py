@@ -83,10 +83,16 @@ def test_layout_and_manifest(baked):
     assert all("grip_ok" in e for e in manifest["instances"].values())
     assert {p.instance for p in problems if _grip(p)} == failing
     assert _others(problems) == []
+    from fcg.cli import main
+
+    for strict, code in (([], 0), (["--strict"], 2 if failing else 0)):  # grip failures: warnings
+        with pytest.raises(SystemExit) as info:
+            main(["dataset", "validate", str(root), *strict])
+        assert info.value.code in ((0, None) if code == 0 else (code,))
 
 
 def _grip(problem) -> bool:
-    return "the explicit target grasp" in problem.reason
+    return "the explicit target grasp" in problem.reason and problem.warning
 
 
 def _others(problems) -> list:
