@@ -78,6 +78,11 @@ def bake(
         f"baked {len(summary['baked'])}, up to date {len(summary['skipped'])}, "
         f"imported re-baked {len(summary['rebaked_imported'])}, failed {len(summary['failed'])} in {summary['seconds']:.1f} s"
     )
+    if summary["grip_failed"]:
+        err_console.print(
+            f"[yellow]warning:[/] no automatic grasp of {', '.join(summary['grip_failed'])} holds the object "
+            "and is reached in the grip test (meta.json 'grip'; python -m fcg.dataset_tools.grip shows why)"
+        )
     if summary["failed"]:
         raise DatasetError("; ".join(f"{k}: {v}" for k, v in summary["failed"].items()))
 
@@ -118,13 +123,19 @@ def import_(
 
 
 @app.command()
-def validate(name: str = typer.Argument("builtin", help="dataset name or folder")) -> None:
+def validate(
+    name: str = typer.Argument("builtin", help="dataset name or folder"),
+    strict: bool = typer.Option(False, "--strict", help="warnings (grasps failing the grip test) are errors"),
+) -> None:
     """Check every instance has what training needs and every artifact matches its hash."""
     from fcg.dataset_tools.manifest import validate as run_validate
 
     root = _root_of(name)
-    manifest, problems = run_validate(root)
+    manifest, found = run_validate(root)
     total = len(manifest["instances"])
+    for warning in [p for p in found if p.warning and not strict]:
+        err_console.print(f"[yellow]warning[/] {warning.instance}: {warning.reason}")
+    problems = [p for p in found if strict or not p.warning]
     bad = sorted({p.instance for p in problems})
     for problem in problems:
         console.print(f"[red]bad[/] {problem.instance}: {problem.reason}")
