@@ -85,8 +85,8 @@ class GripScene:
     """One instance's env scene in CPU MuJoCo, driven as the env drives it."""
 
     def __init__(self, hulls: np.ndarray, mass: float, config: Config):
-        from fcg.dataset_tools.grasp_reach import _chain
         from fcg.env.env import _apply_physics_options
+        from fcg.env.starts import arm_chain
         from fcg.robot.scene import build_scene
 
         self.cfg = config
@@ -95,7 +95,7 @@ class GripScene:
         self.m = spec.compile()
         self.d = mujoco.MjData(self.m)
         self._scratch = mujoco.MjData(self.m)
-        self.chain = _chain(self.m)
+        self.chain = arm_chain(self.m)
         self.vertices = np.asarray(hulls, float).reshape(-1, 3)
         free = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self.obj_qpos = int(self.m.jnt_qposadr[free])
