@@ -22,13 +22,31 @@ def _tags(text: str | None) -> list[str]:
     return [t.strip() for t in (text or "").split(",") if t.strip()]
 
 
-def run_training(run: Run, config: Config, resume: bool, time_limit_min: float | None) -> bool:
+DevicesOption = typer.Option(
+    None, "--devices", help="local devices sharing the env batch (default: all; ppo.num_envs must divide)"
+)
+
+
+def prepare_devices(config: Config, devices: int | None) -> None:
+    """Check ``--devices`` against the batch before a run folder exists, and on a CPU ask JAX for
+    that many host devices (docs/training.md, "Multi-device")."""
+    from fcg.train.devices import check_batch_divides, request_host_devices
+
+    if devices is not None:
+        cfg = config.ppo
+        check_batch_divides(cfg.num_envs, cfg.rollout_steps, cfg.num_minibatches, devices)
+        request_host_devices(devices)
+
+
+def run_training(
+    run: Run, config: Config, resume: bool, time_limit_min: float | None, devices: int | None = None
+) -> bool:
     """Train inside the run's lifecycle; True when the run reached its step budget."""
     from fcg.train.trainer import train
 
     with run.activate():
         result = train(
-            run, config, resume=resume, console=console,
+            run, config, resume=resume, console=console, devices=devices,
             time_limit_s=None if time_limit_min is None else 60 * time_limit_min,
         )  # fmt: skip
         run.update_meta(
@@ -67,9 +85,10 @@ def register(app: typer.Typer) -> None:
         time_limit: float = typer.Option(
             None, "--time-limit", help="minutes; checkpoint and stop (resumable)"
         ),
+        devices: int = DevicesOption,
         root: str = RootOption,
     ) -> None:
-        """Train a policy with PPO (or continue one with --resume)."""
+        """Train a policy with PPO (or continue one with --resume, on any number of devices)."""
         if resume is not None:
             if overrides or config_file or seed is not None or name or tags or group:
                 raise ConfigError(
@@ -86,16 +105,18 @@ def register(app: typer.Typer) -> None:
                     f"{run.path}: still running (pid {meta.get('pid')}); a second trainer would corrupt it"
                 )
             config = run.config()
+            prepare_devices(config, devices)
             if dry_run:
                 console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
                 return
             run.update_meta(
                 resumes=[*run.meta().get("resumes", []), shlex.join(["fcg", "train", "--resume", resume])]
             )
-            run_training(run, config, resume=True, time_limit_min=time_limit)
+            run_training(run, config, resume=True, time_limit_min=time_limit, devices=devices)
             return
         sets = list(overrides) + ([f"seed={seed}"] if seed is not None else [])
         config = load_config(preset, sets, config_file)
+        prepare_devices(config, devices)
         if dry_run:
             console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
             return
@@ -106,7 +127,7 @@ def register(app: typer.Typer) -> None:
             config, name=name, tags=_tags(tags), group=group
         )
         console.print(f"run {run.id} in {run.path}")
-        run_training(run, config, resume=False, time_limit_min=time_limit)
+        run_training(run, config, resume=False, time_limit_min=time_limit, devices=devices)
 
     @app.command()
     def sweep(
@@ -117,6 +138,7 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="first seed"),
         prefix: str = typer.Option(None, "--prefix", help="group prefix (default: the sweep name)"),
         time_limit: float = typer.Option(None, "--time-limit", help="minutes for this process (resumable)"),
+        devices: int = DevicesOption,
         root: str = RootOption,
     ) -> None:
         """The paper's ablations, each variant a group of seeded runs, trained one after another.
@@ -133,6 +155,7 @@ def register(app: typer.Typer) -> None:
         from fcg.train.trainer import env_factory
 
         env_factory(load_config(preset, list(overrides)))
+        prepare_devices(load_config(preset, list(overrides)), devices)
         runs_root = root or load_config(preset, list(overrides)).logging.runs_root
         registry = Registry(runs_root)
         for item in plan:
@@ -157,12 +180,14 @@ def register(app: typer.Typer) -> None:
                 if not has_checkpoint:
                     truncate_metrics(run.path, -1)  # starts over: drop what the lost attempt logged
                 console.print(f"sweep: resuming {item.group} seed {item.seed} ({run.id})")
-                done = run_training(run, run.config(), resume=has_checkpoint, time_limit_min=remaining)
+                done = run_training(
+                    run, run.config(), resume=has_checkpoint, time_limit_min=remaining, devices=devices
+                )
             else:
                 config = load_config(preset, item.overrides)
                 run = registry.create(config, name=item.run_name, tags=[f"sweep-{name}"], group=item.group)
                 console.print(f"sweep: {item.group} seed {item.seed}: run {run.id}")
-                done = run_training(run, config, resume=False, time_limit_min=remaining)
+                done = run_training(run, config, resume=False, time_limit_min=remaining, devices=devices)
             if not done:
                 console.print("sweep: time limit reached; run the same command again to continue")
                 return

@@ -307,9 +307,12 @@ def adapt_lr(lr: jax.Array, kl: jax.Array, kl_target: float) -> jax.Array:
     return jnp.where(kl < 0.5 * kl_target, jnp.minimum(lr * LR_FACTOR, LR_MAX), lr)
 
 
-def sgd_epochs(state: TrainState, batch: Batch, policy: Policy, cfg: PPOConfig, progress: jax.Array):
+def sgd_epochs(
+    state: TrainState, batch: Batch, policy: Policy, cfg: PPOConfig, progress: jax.Array, layout=None
+):
     """``update_epochs`` passes of minibatch Adam steps over a flat batch; returns the new state
-    and the mean of every loss part over the last epoch."""
+    and the mean of every loss part over the last epoch. ``layout`` (a ``devices.BatchLayout``)
+    splits each minibatch over the devices of a mesh; None: one device."""
     optimizer = make_optimizer(cfg)
     n = batch.obs.shape[0]
     mb = n // cfg.num_minibatches
@@ -332,6 +335,8 @@ def sgd_epochs(state: TrainState, batch: Batch, policy: Policy, cfg: PPOConfig, 
         params, opt_state, lr = carry
         perm = jax.random.permutation(rng, n)
         shuffled = jax.tree.map(lambda x: x[perm].reshape(cfg.num_minibatches, mb, *x.shape[1:]), batch)
+        if layout is not None:
+            shuffled = layout.split_minibatches(shuffled)
         (params, opt_state, lr), parts = jax.lax.scan(minibatch_step, (params, opt_state, lr), shuffled)
         parts = jax.tree.map(jnp.mean, parts)
         if cfg.lr_schedule == "adaptive":
@@ -368,8 +373,12 @@ def final_critic_input(env_state, privileged: bool) -> jax.Array | None:
     return env_state.info.get(key)
 
 
-def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
+def make_update(env, cfg: PPOConfig, privileged_critic: bool = True, layout=None):
     """``update(train_state, carry, progress) -> (train_state, carry, stats)``, to be jitted.
+
+    ``layout`` (a ``devices.BatchLayout``): the update runs over a device mesh, the rollout's
+    transitions gathered once and every minibatch split over the devices (``devices.py``); None:
+    one device.
 
     ``stats`` holds the losses, the learning rate, per-instance episode counts and successes of
     the episodes that ended in this rollout, episode return/length sums, and the rollout mean of
@@ -425,7 +434,9 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True):
             log_prob=flat(traj["log_prob"]), mean=flat(traj["mean"]), value=flat(traj["value"]),
             advantage=(adv_flat - adv_flat.mean()) / (adv_flat.std() + 1e-8), target=flat(target),
         )  # fmt: skip
-        train_state, parts = sgd_epochs(train_state, batch, policy, cfg, progress)
+        if layout is not None:
+            batch = layout.gathered(batch)
+        train_state, parts = sgd_epochs(train_state, batch, policy, cfg, progress, layout)
         if cfg.normalize_observations:
             train_state = train_state._replace(
                 obs_stats=stats_update(train_state.obs_stats, batch.obs),

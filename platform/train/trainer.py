@@ -27,6 +27,7 @@ from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import ppo
 from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
+from fcg.train.devices import BatchLayout, check_batch_divides, env_batch_shardings, local_mesh, replicated
 from fcg.utils.atomic import remove_temp_files
 
 
@@ -185,25 +186,34 @@ def train(
     time_limit_s: float | None = None,
     console: Console | None = None,
     show_progress: bool = True,
+    devices: int | None = None,
 ) -> TrainResult:
     """Train (or continue) ``run`` until ``ppo.total_env_steps``, a time limit or an update budget.
 
     ``stop_after_updates`` and ``time_limit_s`` end this process early with a checkpoint, so a run
     can be split over several processes; ``resume=True`` continues from the newest readable
     checkpoint. Ctrl-C / SIGTERM also writes a checkpoint before the exception propagates.
+    ``devices``: how many local devices share the env batch (default: all; ``devices.py``); the
+    result is the one-device result for the same global batch, and checkpoints hold gathered
+    arrays, so a run may resume on another device count.
     """
     console = console or Console()
     cfg = config.ppo
+    mesh = local_mesh(devices)
+    check_batch_divides(cfg.num_envs, cfg.rollout_steps, cfg.num_minibatches, mesh.size)
     enable_compilation_cache(run.path.parent)
     env = make_env(config, "train")
-    run.update_meta(device=device_description())
+    run.update_meta(device=device_description(), devices=mesh.size)
     steps_per_update = cfg.num_envs * cfg.rollout_steps
     total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
     seed_key = jax.random.PRNGKey(config.seed)
     k_init, k_env = jax.random.split(seed_key)
+    sharded = mesh.size > 1  # one device: no shardings at all, the single-device program
+    state_sharding = replicated(mesh) if sharded else None
     # jitted: run op by op, the init would compile dozens of tiny kernels
     state = jax.jit(
-        lambda k: ppo.init_train_state(k, env.obs_size, env.privileged_obs_size, env.action_size, cfg)
+        lambda k: ppo.init_train_state(k, env.obs_size, env.privileged_obs_size, env.action_size, cfg),
+        out_shardings=state_sharding,
     )(k_init)
     scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
     update, wall_offset, checkpoint_path = 0, 0.0, None
@@ -217,7 +227,7 @@ def train(
         state, meta, checkpoint_path = load_latest(
             run.checkpoints, state, warn=lambda msg: console.print(f"[yellow]warning: {msg}[/yellow]")
         )
-        state = jax.tree.map(jnp.asarray, state)
+        state = jax.device_put(state, state_sharding) if sharded else jax.tree.map(jnp.asarray, state)
         scheduler.load_state_dict(meta["curriculum"])
         update, wall_offset = int(meta["update"]), float(meta["wall_time"])
         truncate_metrics(run.path, int(meta["env_steps"]))
@@ -226,8 +236,18 @@ def train(
             f"resumed from {checkpoint_path.name}: update {update}/{total_updates}, "
             f"{int(meta['env_steps']):,} env steps, stage {scheduler.stage}"
         )
-    carry = jax.jit(lambda k: ppo.start_carry(env, k, scheduler.stage))(k_env)
-    update_fn = jax.jit(ppo.make_update(env, cfg, config.env.privileged_critic))
+    start = lambda k: ppo.start_carry(env, k, scheduler.stage)  # noqa: E731
+    if sharded:
+        carry_sharding = env_batch_shardings(jax.eval_shape(start, k_env), mesh, cfg.num_envs)
+        carry = jax.jit(start, out_shardings=carry_sharding)(k_env)
+        update_fn = jax.jit(
+            ppo.make_update(env, cfg, config.env.privileged_critic, BatchLayout(mesh)),
+            in_shardings=(state_sharding, carry_sharding, state_sharding),
+            out_shardings=(state_sharding, carry_sharding, state_sharding),
+        )
+    else:
+        carry = jax.jit(start)(k_env)
+        update_fn = jax.jit(ppo.make_update(env, cfg, config.env.privileged_critic))
 
     def save(reason: str) -> Path:
         meta = {
@@ -270,6 +290,8 @@ def train(
                         f"({scheduler.stage_config.name}) at {env_steps:,} env steps"
                     )
                     carry = ppo.set_stage(carry, scheduler.stage)
+                    if sharded:  # the stage array was made on one device
+                        carry = jax.device_put(carry, carry_sharding)
                 last = update == total_updates
                 if updates_this_process == 1:  # the first update compiled: keep it out of steps/s
                     last_log_time, last_log_update = time.monotonic(), update

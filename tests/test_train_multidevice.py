@@ -1,0 +1,132 @@
+"""Training sharded over 2 XLA host devices equals training on 1, and checkpoints move between
+device counts.
+
+The scenarios run in a subprocess (tests/multidevice_worker.py) started with
+``--xla_force_host_platform_device_count=2`` appended to XLA_FLAGS: the device count is fixed when
+JAX starts, and this pytest process has started it with one device. Both device counts run in
+that one subprocess (1 device = its first host device, through the unsharded single-device path).
+
+Tolerances (float32; the only difference between the programs is the summation order of the
+cross-device reductions: gradients, loss means, normaliser moments): every training-state leaf
+(params, Adam moments, normalisers, learning rate) within rtol 1e-5 / atol 1e-6, logged losses
+within rtol 1e-4 / atol 1e-6; step counts, curriculum stage and episode counts exactly.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from fcg.cli import main
+from fcg.config import to_yaml
+from fcg.errors import ConfigError
+from fcg.train.devices import local_mesh
+
+WORKER = Path(__file__).with_name("multidevice_worker.py")
+STATE_TOL = {"rtol": 1e-5, "atol": 1e-6}
+LOSS_TOL = {"rtol": 1e-4, "atol": 1e-6}
+
+
+def _run_worker(tmp_path, preset, sets, runs, host_devices=2, timeout=600, config_file=None):
+    spec = {"preset": preset, "sets": [f"logging.runs_root={tmp_path / 'runs'}", "logging.tensorboard=false",
+                                       *sets], "runs": runs, "config_file": config_file}  # fmt: skip
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env["XLA_FLAGS"] = (
+        f"{env.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={host_devices}".strip()
+    )
+    proc = subprocess.run(
+        [sys.executable, str(WORKER), str(tmp_path / "spec.json"), str(tmp_path / "out.json")],
+        env=env, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads((tmp_path / "out.json").read_text())
+    assert out["local_devices"] == host_devices
+    return out
+
+
+def _state(checkpoint):
+    with np.load(checkpoint) as data:
+        meta = json.loads(data["__meta__"].tobytes().decode())
+        return {leaf["path"]: data[f"leaf_{i:05d}"] for i, leaf in enumerate(meta["leaves"])}, meta
+
+
+def _assert_same_state(a, b):
+    state_a, _ = _state(a)
+    state_b, _ = _state(b)
+    assert state_a.keys() == state_b.keys()
+    for key in state_a:
+        np.testing.assert_allclose(state_b[key], state_a[key], err_msg=key, **STATE_TOL)
+
+
+def _assert_same_run(a, b):
+    assert (a["updates"], a["env_steps"], a["stage"]) == (b["updates"], b["env_steps"], b["stage"])
+    assert a["metrics"]["train/episodes"] == b["metrics"]["train/episodes"]
+    losses = sorted(k for k in a["metrics"] if k.startswith("loss/"))
+    assert losses and losses == sorted(k for k in b["metrics"] if k.startswith("loss/"))
+    for key in losses:
+        np.testing.assert_allclose(b["metrics"][key], a["metrics"][key], err_msg=key, **LOSS_TOL)
+    _assert_same_state(a["checkpoint"], b["checkpoint"])
+
+
+@pytest.fixture(scope="module")
+def toy_runs(tmp_path_factory):
+    """Toy task, 64 envs, 8 updates; the curriculum advances at update 6 on this seed, so the stage
+    change is inside the compared stretch. ``two-one``: 4 updates on 2 devices, resumed on 1;
+    ``one-two`` the other way round. One subprocess: two cold compiles (~20 s each on this
+    2-core CPU under load), the resumed parts load them from the compilation cache."""
+    runs = {
+        "one": [[1, None]],
+        "two": [[2, None]],
+        "two-one": [[2, 4], [1, None]],
+        "one-two": [[1, 4], [2, None]],
+    }
+    return _run_worker(tmp_path_factory.mktemp("multidevice"), "toy", ["ppo.total_env_steps=8192"], runs)
+
+
+def test_two_devices_equal_one(toy_runs):
+    one, two = toy_runs["one"], toy_runs["two"]
+    assert one["updates"] == 8 and one["stage"] == 1  # the curriculum advance is in the stretch
+    assert (one["devices_meta"], two["devices_meta"]) == (1, 2)
+    _assert_same_run(one, two)
+
+
+def test_a_checkpoint_resumes_on_another_device_count(toy_runs):
+    """Split the same way, resumed on the other count: equal to each other (and, as the first
+    halves are the 1- and 2-device runs of the test above, the device count never mattered)."""
+    two_one, one_two = toy_runs["two-one"], toy_runs["one-two"]
+    assert two_one["devices_meta"] == 1 and one_two["devices_meta"] == 2  # the last process's count
+    assert two_one["updates"] == 8 and _state(two_one["checkpoint"])[1]["update"] == 8
+    _assert_same_run(two_one, one_two)
+
+
+def test_devices_that_do_not_divide_the_env_batch_are_a_one_line_error(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--preset", "toy", "--devices", "3", "--root", str(tmp_path)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: ppo.num_envs (64) is not divisible by --devices 3", err
+    assert not any(tmp_path.iterdir())  # refused before a run folder was made
+
+
+def test_more_devices_than_present_is_a_clear_error():
+    with pytest.raises(ConfigError, match="xla_force_host_platform_device_count"):
+        local_mesh(len(jax.local_devices()) + 1)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(3600)  # two compiles of the real env's PPO update: 5-20 min each under load
+def test_real_env_two_devices_equal_one(smoke_dataset, tmp_path):
+    """The smoke preset's robot env, 4 envs x 4 steps, 2 updates: 2 devices = 1 device."""
+    (tmp_path / "smoke.yaml").write_text(to_yaml(smoke_dataset))  # the quickly baked dataset's config
+    sets = ["ppo.num_envs=4", "ppo.rollout_steps=4", "ppo.num_minibatches=2", "ppo.update_epochs=2",
+            "ppo.total_env_steps=32"]  # fmt: skip
+    out = _run_worker(tmp_path, "smoke", sets, {"one": [[1, None]], "two": [[2, None]]}, timeout=3500,
+                      config_file=str(tmp_path / "smoke.yaml"))  # fmt: skip
+    assert out["one"]["updates"] == 2
+    _assert_same_run(out["one"], out["two"])
