@@ -29,6 +29,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from fcg.errors import ConfigError
+from fcg.train import ppo
 
 AXIS = "envs"
 
@@ -99,6 +100,52 @@ class BatchLayout:
         """``[num_minibatches, minibatch, ...]`` arrays split along the minibatch axis."""
         spec = NamedSharding(self.mesh, PartitionSpec(None, AXIS))
         return jax.lax.with_sharding_constraint(tree, spec)
+
+
+class Placement:
+    """Where the learner's arrays live and how its functions are jitted: on one device without any
+    sharding (the single-device program, unchanged), or over ``mesh`` as the module docstring
+    says. The trainer and ``fcg.train.bench`` build the update through this, so the bench times
+    the trainer's program."""
+
+    def __init__(self, mesh: Mesh, num_envs: int):
+        self.mesh, self.num_envs = mesh, num_envs
+        self.sharded = mesh.size > 1
+        self.state_sharding = replicated(mesh) if self.sharded else None
+        self.carry_sharding = None  # known once the carry's structure is (start_carry)
+
+    def init_state(self, env, cfg, key: jax.Array):
+        """A fresh training state (jitted: op by op, the init would compile dozens of tiny kernels)."""
+        init = lambda k: ppo.init_train_state(k, env.obs_size, env.privileged_obs_size, env.action_size, cfg)  # noqa: E731
+        return jax.jit(init, out_shardings=self.state_sharding)(key)
+
+    def put_state(self, state):
+        """A host (checkpoint) state on the device(s), replicated over a mesh."""
+        if self.sharded:
+            return jax.device_put(state, self.state_sharding)
+        return jax.tree.map(jax.numpy.asarray, state)
+
+    def start_carry(self, env, key: jax.Array, stage: int):
+        start = lambda k: ppo.start_carry(env, k, stage)  # noqa: E731
+        if not self.sharded:
+            return jax.jit(start)(key)
+        self.carry_sharding = env_batch_shardings(jax.eval_shape(start, key), self.mesh, self.num_envs)
+        return jax.jit(start, out_shardings=self.carry_sharding)(key)
+
+    def put_carry(self, carry):
+        """Back to the carry's shardings after a host-side edit (``ppo.set_stage``)."""
+        return jax.device_put(carry, self.carry_sharding) if self.sharded else carry
+
+    def jit_update(self, env, cfg, privileged_critic: bool):
+        """The jitted ``ppo.make_update``; call :meth:`start_carry` first."""
+        if not self.sharded:
+            return jax.jit(ppo.make_update(env, cfg, privileged_critic))
+        state, carry = self.state_sharding, self.carry_sharding
+        return jax.jit(
+            ppo.make_update(env, cfg, privileged_critic, BatchLayout(self.mesh)),
+            in_shardings=(state, carry, state),
+            out_shardings=(state, carry, state),
+        )
 
 
 def collective_counts(hlo_text: str) -> dict[str, int]:

@@ -27,7 +27,7 @@ from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import ppo
 from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
-from fcg.train.devices import BatchLayout, check_batch_divides, env_batch_shardings, local_mesh, replicated
+from fcg.train.devices import Placement, check_batch_divides, local_mesh
 from fcg.utils.atomic import remove_temp_files
 
 
@@ -208,13 +208,8 @@ def train(
     total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
     seed_key = jax.random.PRNGKey(config.seed)
     k_init, k_env = jax.random.split(seed_key)
-    sharded = mesh.size > 1  # one device: no shardings at all, the single-device program
-    state_sharding = replicated(mesh) if sharded else None
-    # jitted: run op by op, the init would compile dozens of tiny kernels
-    state = jax.jit(
-        lambda k: ppo.init_train_state(k, env.obs_size, env.privileged_obs_size, env.action_size, cfg),
-        out_shardings=state_sharding,
-    )(k_init)
+    placement = Placement(mesh, cfg.num_envs)
+    state = placement.init_state(env, cfg, k_init)
     scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
     update, wall_offset, checkpoint_path = 0, 0.0, None
     if resume:
@@ -227,7 +222,7 @@ def train(
         state, meta, checkpoint_path = load_latest(
             run.checkpoints, state, warn=lambda msg: console.print(f"[yellow]warning: {msg}[/yellow]")
         )
-        state = jax.device_put(state, state_sharding) if sharded else jax.tree.map(jnp.asarray, state)
+        state = placement.put_state(state)
         scheduler.load_state_dict(meta["curriculum"])
         update, wall_offset = int(meta["update"]), float(meta["wall_time"])
         truncate_metrics(run.path, int(meta["env_steps"]))
@@ -236,18 +231,8 @@ def train(
             f"resumed from {checkpoint_path.name}: update {update}/{total_updates}, "
             f"{int(meta['env_steps']):,} env steps, stage {scheduler.stage}"
         )
-    start = lambda k: ppo.start_carry(env, k, scheduler.stage)  # noqa: E731
-    if sharded:
-        carry_sharding = env_batch_shardings(jax.eval_shape(start, k_env), mesh, cfg.num_envs)
-        carry = jax.jit(start, out_shardings=carry_sharding)(k_env)
-        update_fn = jax.jit(
-            ppo.make_update(env, cfg, config.env.privileged_critic, BatchLayout(mesh)),
-            in_shardings=(state_sharding, carry_sharding, state_sharding),
-            out_shardings=(state_sharding, carry_sharding, state_sharding),
-        )
-    else:
-        carry = jax.jit(start)(k_env)
-        update_fn = jax.jit(ppo.make_update(env, cfg, config.env.privileged_critic))
+    carry = placement.start_carry(env, k_env, scheduler.stage)
+    update_fn = placement.jit_update(env, cfg, config.env.privileged_critic)
 
     def save(reason: str) -> Path:
         meta = {
@@ -289,9 +274,7 @@ def train(
                         f"curriculum: stage {scheduler.stage - 1} -> {scheduler.stage} "
                         f"({scheduler.stage_config.name}) at {env_steps:,} env steps"
                     )
-                    carry = ppo.set_stage(carry, scheduler.stage)
-                    if sharded:  # the stage array was made on one device
-                        carry = jax.device_put(carry, carry_sharding)
+                    carry = placement.put_carry(ppo.set_stage(carry, scheduler.stage))
                 last = update == total_updates
                 if updates_this_process == 1:  # the first update compiled: keep it out of steps/s
                     last_log_time, last_log_update = time.monotonic(), update
