@@ -130,3 +130,18 @@ def test_real_env_two_devices_equal_one(smoke_dataset, tmp_path):
                       config_file=str(tmp_path / "smoke.yaml"))  # fmt: skip
     assert out["one"]["updates"] == 2
     _assert_same_run(out["one"], out["two"])
+
+
+def test_cli_devices_ask_jax_for_host_devices_on_a_cpu():
+    """``fcg train --devices 3`` on a CPU gets 3 host devices without any XLA_FLAGS (a process of
+    its own: the device count is fixed when the backend starts)."""
+    code = (
+        "from fcg.train.devices import request_host_devices; request_host_devices(3); import jax; "
+        "print(len(jax.local_devices()))"
+    )
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    flags = env.get("XLA_FLAGS", "").split()
+    env["XLA_FLAGS"] = " ".join(f for f in flags if "host_platform_device_count" not in f)
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().splitlines()[-1] == "3"

@@ -53,9 +53,10 @@ def request_host_devices(devices: int) -> None:
     started its backends yet and ``XLA_FLAGS`` does not already choose a count: ``fcg train
     --devices 2`` then runs on a CPU as is. Only the CPU client is affected (a GPU machine keeps
     its GPUs); once the backends are up this is a no-op and :func:`local_mesh` says what is missing."""
-    from jax._src import xla_bridge
+    from jax._src import xla_bridge  # private: no public "has the backend started" query
 
-    if devices <= 1 or xla_bridge.backends_are_initialized():
+    started = getattr(xla_bridge, "backends_are_initialized", lambda: True)  # unknown: leave JAX alone
+    if devices <= 1 or started():
         return
     if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
         return
