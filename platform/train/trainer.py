@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from fcg.config import CATEGORIES, Config
-from fcg.errors import FcgError
+from fcg.errors import ConfigError, FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import ppo
@@ -200,7 +200,12 @@ def train(
     console = console or Console()
     cfg = config.ppo
     mesh = local_mesh(devices)
-    check_batch_divides(cfg.num_envs, cfg.rollout_steps, cfg.num_minibatches, mesh.size)
+    try:
+        check_batch_divides(cfg.num_envs, cfg.rollout_steps, cfg.num_minibatches, mesh.size)
+    except ConfigError as exc:
+        if devices is not None:
+            raise
+        raise ConfigError(f"{exc} (all local devices by default: choose a count with --devices)") from None
     enable_compilation_cache(run.path.parent)
     env = make_env(config, "train")
     run.update_meta(device=device_description(), devices=mesh.size)
