@@ -30,6 +30,10 @@ from fcg.train.devices import local_mesh
 WORKER = Path(__file__).with_name("multidevice_worker.py")
 STATE_TOL = {"rtol": 1e-5, "atol": 1e-6}
 LOSS_TOL = {"rtol": 1e-4, "atol": 1e-6}
+# The robot env: MJX physics in float32 is not bitwise the same for a 2-env shard as for the
+# 4-env batch (XLA's CPU code may vectorise and round the batched solver differently), and the
+# contact dynamics amplify that over the rollout: looser, measured bounds (docs/training.md).
+REAL_TOL = {"rtol": 1e-3, "atol": 1e-5}
 
 
 def _run_worker(tmp_path, preset, sets, runs, host_devices=2, timeout=600, config_file=None):
@@ -56,22 +60,34 @@ def _state(checkpoint):
         return {leaf["path"]: data[f"leaf_{i:05d}"] for i, leaf in enumerate(meta["leaves"])}, meta
 
 
-def _assert_same_state(a, b):
-    state_a, _ = _state(a)
-    state_b, _ = _state(b)
-    assert state_a.keys() == state_b.keys()
+def _deviations(a, b):
+    """Largest relative deviation (|b - a| / max(|a|, tiny)) of every state leaf and logged loss."""
+    state_a, state_b = _state(a["checkpoint"])[0], _state(b["checkpoint"])[0]
+    out = {}
     for key in state_a:
-        np.testing.assert_allclose(state_b[key], state_a[key], err_msg=key, **STATE_TOL)
+        x, y = state_a[key].astype(np.float64), state_b[key].astype(np.float64)
+        out[key] = float((np.abs(y - x) / np.maximum(np.abs(x), 1e-12)).max()) if x.size else 0.0
+    for key in a["metrics"]:
+        if key.startswith("loss/"):
+            out[key] = abs(b["metrics"][key] - a["metrics"][key]) / max(abs(a["metrics"][key]), 1e-12)
+    return out
 
 
-def _assert_same_run(a, b):
+def _assert_same_run(a, b, state_tol=STATE_TOL, loss_tol=LOSS_TOL):
     assert (a["updates"], a["env_steps"], a["stage"]) == (b["updates"], b["env_steps"], b["stage"])
     assert a["metrics"]["train/episodes"] == b["metrics"]["train/episodes"]
     losses = sorted(k for k in a["metrics"] if k.startswith("loss/"))
     assert losses and losses == sorted(k for k in b["metrics"] if k.startswith("loss/"))
+    worst = sorted(_deviations(a, b).items(), key=lambda kv: -kv[1])[:5]
+    print("largest relative deviations:", worst)  # shown with -s / on failure
     for key in losses:
-        np.testing.assert_allclose(b["metrics"][key], a["metrics"][key], err_msg=key, **LOSS_TOL)
-    _assert_same_state(a["checkpoint"], b["checkpoint"])
+        np.testing.assert_allclose(
+            b["metrics"][key], a["metrics"][key], err_msg=f"{key}; {worst}", **loss_tol
+        )
+    state_a, state_b = _state(a["checkpoint"])[0], _state(b["checkpoint"])[0]
+    assert state_a.keys() == state_b.keys()
+    for key in state_a:
+        np.testing.assert_allclose(state_b[key], state_a[key], err_msg=f"{key}; {worst}", **state_tol)
 
 
 @pytest.fixture(scope="module")
@@ -129,7 +145,7 @@ def test_real_env_two_devices_equal_one(smoke_dataset, tmp_path):
     out = _run_worker(tmp_path, "smoke", sets, {"one": [[1, None]], "two": [[2, None]]}, timeout=3500,
                       config_file=str(tmp_path / "smoke.yaml"))  # fmt: skip
     assert out["one"]["updates"] == 2
-    _assert_same_run(out["one"], out["two"])
+    _assert_same_run(out["one"], out["two"], state_tol=REAL_TOL, loss_tol=REAL_TOL)
 
 
 def test_cli_devices_ask_jax_for_host_devices_on_a_cpu():
