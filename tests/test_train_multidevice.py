@@ -121,12 +121,16 @@ def test_a_checkpoint_resumes_on_another_device_count(toy_runs):
     _assert_same_run(two_one, one_two)
 
 
-def test_devices_that_do_not_divide_the_env_batch_are_a_one_line_error(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "devices, message",
+    [("3", "ppo.num_envs (64) is not divisible by --devices 3"), ("0", "--devices must be >= 1, got 0")],
+)
+def test_bad_device_counts_are_a_one_line_error(tmp_path, capsys, devices, message):
     with pytest.raises(SystemExit) as exc:
-        main(["train", "--preset", "toy", "--devices", "3", "--root", str(tmp_path)])
+        main(["train", "--preset", "toy", "--devices", devices, "--root", str(tmp_path)])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert err == "error: ppo.num_envs (64) is not divisible by --devices 3", err
+    assert err == f"error: {message}", err
     assert not any(tmp_path.iterdir())  # refused before a run folder was made
 
 

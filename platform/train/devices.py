@@ -65,6 +65,8 @@ def request_host_devices(devices: int) -> None:
 
 def check_batch_divides(num_envs: int, rollout_steps: int, num_minibatches: int, devices: int) -> None:
     """The env batch and every minibatch must split evenly over the devices."""
+    if devices < 1:
+        raise ConfigError(f"--devices must be >= 1, got {devices}")
     if num_envs % devices:
         raise ConfigError(f"ppo.num_envs ({num_envs}) is not divisible by --devices {devices}")
     minibatch = num_envs * rollout_steps // num_minibatches
