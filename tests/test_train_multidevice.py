@@ -30,10 +30,16 @@ from fcg.train.devices import local_mesh
 WORKER = Path(__file__).with_name("multidevice_worker.py")
 STATE_TOL = {"rtol": 1e-5, "atol": 1e-6}
 LOSS_TOL = {"rtol": 1e-4, "atol": 1e-6}
-# The robot env: MJX physics in float32 is not bitwise the same for a 2-env shard as for the
-# 4-env batch (XLA's CPU code may vectorise and round the batched solver differently), and the
-# contact dynamics amplify that over the rollout: looser, measured bounds (docs/training.md).
-REAL_TOL = {"rtol": 1e-3, "atol": 1e-5}
+# The robot env: its rollout (policy, float32 physics) does not round bitwise the same on a 2-env
+# shard as on the 4-env batch (the logged env metrics, rollout means, differ by up to 2e-5;
+# contacts amplify it), and
+# Adam turns gradient components near zero into lr-sized steps of either sign. Measured on 2
+# updates (deterministic): every state leaf within 2.5e-3 of its largest magnitude, losses within
+# 1.4e-4 relative.
+# Bounds: 1e-2 of the leaf's scale, losses rtol 1e-3; a sharding fault (per-device normalisers,
+# a missing gradient all-reduce) moves leaves by a sizeable share of their scale.
+REAL_LEAF_SCALE_TOL = 1e-2
+REAL_LOSS_TOL = {"rtol": 1e-3, "atol": 1e-6}
 
 
 def _run_worker(tmp_path, preset, sets, runs, host_devices=2, timeout=600, config_file=None):
@@ -60,34 +66,34 @@ def _state(checkpoint):
         return {leaf["path"]: data[f"leaf_{i:05d}"] for i, leaf in enumerate(meta["leaves"])}, meta
 
 
-def _deviations(a, b):
-    """Largest relative deviation (|b - a| / max(|a|, tiny)) of every state leaf and logged loss."""
-    state_a, state_b = _state(a["checkpoint"])[0], _state(b["checkpoint"])[0]
+def _scaled_deviations(state_a, state_b):
+    """``max |b - a| / max |a|`` of every floating-point state leaf (``max |b|`` for an all-zero leaf)."""
     out = {}
-    for key in state_a:
-        x, y = state_a[key].astype(np.float64), state_b[key].astype(np.float64)
-        out[key] = float((np.abs(y - x) / np.maximum(np.abs(x), 1e-12)).max()) if x.size else 0.0
-    for key in a["metrics"]:
-        if key.startswith("loss/"):
-            out[key] = abs(b["metrics"][key] - a["metrics"][key]) / max(abs(a["metrics"][key]), 1e-12)
+    for key, x in state_a.items():
+        if x.dtype.kind == "f" and x.size:
+            diff = float(np.abs(state_b[key].astype(np.float64) - x).max())
+            scale = float(np.abs(x).max())
+            out[key] = diff / scale if scale > 0 else diff
     return out
 
 
-def _assert_same_run(a, b, state_tol=STATE_TOL, loss_tol=LOSS_TOL):
+def _assert_same_run(a, b, state_tol=STATE_TOL, loss_tol=LOSS_TOL, leaf_scale_tol=None):
+    """Same counters exactly; losses within ``loss_tol``; state leaves elementwise within
+    ``state_tol``, or with ``leaf_scale_tol`` within that share of each leaf's largest magnitude."""
     assert (a["updates"], a["env_steps"], a["stage"]) == (b["updates"], b["env_steps"], b["stage"])
     assert a["metrics"]["train/episodes"] == b["metrics"]["train/episodes"]
     losses = sorted(k for k in a["metrics"] if k.startswith("loss/"))
     assert losses and losses == sorted(k for k in b["metrics"] if k.startswith("loss/"))
-    worst = sorted(_deviations(a, b).items(), key=lambda kv: -kv[1])[:5]
-    print("largest relative deviations:", worst)  # shown with -s / on failure
     for key in losses:
-        np.testing.assert_allclose(
-            b["metrics"][key], a["metrics"][key], err_msg=f"{key}; {worst}", **loss_tol
-        )
+        np.testing.assert_allclose(b["metrics"][key], a["metrics"][key], err_msg=key, **loss_tol)
     state_a, state_b = _state(a["checkpoint"])[0], _state(b["checkpoint"])[0]
     assert state_a.keys() == state_b.keys()
+    if leaf_scale_tol is not None:
+        worst = max(_scaled_deviations(state_a, state_b).items(), key=lambda kv: kv[1])
+        assert worst[1] <= leaf_scale_tol, worst
+        return
     for key in state_a:
-        np.testing.assert_allclose(state_b[key], state_a[key], err_msg=f"{key}; {worst}", **state_tol)
+        np.testing.assert_allclose(state_b[key], state_a[key], err_msg=key, **state_tol)
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +155,7 @@ def test_real_env_two_devices_equal_one(smoke_dataset, tmp_path):
     out = _run_worker(tmp_path, "smoke", sets, {"one": [[1, None]], "two": [[2, None]]}, timeout=3500,
                       config_file=str(tmp_path / "smoke.yaml"))  # fmt: skip
     assert out["one"]["updates"] == 2
-    _assert_same_run(out["one"], out["two"], state_tol=REAL_TOL, loss_tol=REAL_TOL)
+    _assert_same_run(out["one"], out["two"], loss_tol=REAL_LOSS_TOL, leaf_scale_tol=REAL_LEAF_SCALE_TOL)
 
 
 def test_cli_devices_ask_jax_for_host_devices_on_a_cpu():
