@@ -21,12 +21,13 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from fcg.config import CATEGORIES, Config
-from fcg.errors import FcgError
+from fcg.errors import ConfigError, FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import ppo
 from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
+from fcg.train.devices import Placement, check_batch_divides, local_mesh
 from fcg.utils.atomic import remove_temp_files
 
 
@@ -185,26 +186,35 @@ def train(
     time_limit_s: float | None = None,
     console: Console | None = None,
     show_progress: bool = True,
+    devices: int | None = None,
 ) -> TrainResult:
     """Train (or continue) ``run`` until ``ppo.total_env_steps``, a time limit or an update budget.
 
     ``stop_after_updates`` and ``time_limit_s`` end this process early with a checkpoint, so a run
     can be split over several processes; ``resume=True`` continues from the newest readable
     checkpoint. Ctrl-C / SIGTERM also writes a checkpoint before the exception propagates.
+    ``devices``: how many local devices share the env batch (default: all; ``devices.py``); the
+    result is the one-device result for the same global batch, and checkpoints hold gathered
+    arrays, so a run may resume on another device count.
     """
     console = console or Console()
     cfg = config.ppo
+    mesh = local_mesh(devices)
+    try:
+        check_batch_divides(cfg.num_envs, cfg.rollout_steps, cfg.num_minibatches, mesh.size)
+    except ConfigError as exc:
+        if devices is not None:
+            raise
+        raise ConfigError(f"{exc} (all local devices by default: choose a count with --devices)") from None
     enable_compilation_cache(run.path.parent)
     env = make_env(config, "train")
-    run.update_meta(device=device_description())
+    run.update_meta(device=device_description(), devices=mesh.size)
     steps_per_update = cfg.num_envs * cfg.rollout_steps
     total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
     seed_key = jax.random.PRNGKey(config.seed)
     k_init, k_env = jax.random.split(seed_key)
-    # jitted: run op by op, the init would compile dozens of tiny kernels
-    state = jax.jit(
-        lambda k: ppo.init_train_state(k, env.obs_size, env.privileged_obs_size, env.action_size, cfg)
-    )(k_init)
+    placement = Placement(mesh, cfg.num_envs)
+    state = placement.init_state(env, cfg, k_init)
     scheduler = CurriculumScheduler(config.curriculum, env.num_instances)
     update, wall_offset, checkpoint_path = 0, 0.0, None
     if resume:
@@ -217,7 +227,7 @@ def train(
         state, meta, checkpoint_path = load_latest(
             run.checkpoints, state, warn=lambda msg: console.print(f"[yellow]warning: {msg}[/yellow]")
         )
-        state = jax.tree.map(jnp.asarray, state)
+        state = placement.put_state(state)
         scheduler.load_state_dict(meta["curriculum"])
         update, wall_offset = int(meta["update"]), float(meta["wall_time"])
         truncate_metrics(run.path, int(meta["env_steps"]))
@@ -226,8 +236,8 @@ def train(
             f"resumed from {checkpoint_path.name}: update {update}/{total_updates}, "
             f"{int(meta['env_steps']):,} env steps, stage {scheduler.stage}"
         )
-    carry = jax.jit(lambda k: ppo.start_carry(env, k, scheduler.stage))(k_env)
-    update_fn = jax.jit(ppo.make_update(env, cfg, config.env.privileged_critic))
+    carry = placement.start_carry(env, k_env, scheduler.stage)
+    update_fn = placement.jit_update(env, cfg, config.env.privileged_critic)
 
     def save(reason: str) -> Path:
         meta = {
@@ -269,7 +279,7 @@ def train(
                         f"curriculum: stage {scheduler.stage - 1} -> {scheduler.stage} "
                         f"({scheduler.stage_config.name}) at {env_steps:,} env steps"
                     )
-                    carry = ppo.set_stage(carry, scheduler.stage)
+                    carry = placement.put_carry(ppo.set_stage(carry, scheduler.stage))
                 last = update == total_updates
                 if updates_this_process == 1:  # the first update compiled: keep it out of steps/s
                     last_log_time, last_log_update = time.monotonic(), update
