@@ -35,6 +35,14 @@ else:
         _jaxlib = ""
     if _jaxlib.startswith("0.10.") and "xla_cpu_use_fusion_emitters" not in _os.environ.get("XLA_FLAGS", ""):
         _os.environ["XLA_FLAGS"] = f"{_os.environ.get('XLA_FLAGS', '')} {_CPU_FLAG}".strip()
+    # jaxlib 0.10's CPU LAPACK kernels (batched Cholesky of MJX's mass matrix and Newton solver)
+    # split a batch over XLA's intra-op pool and block a pool thread until the pieces finish; two
+    # such kernels running at once on a 2-thread pool wait on each other for ever (3 of 6 smoke
+    # trainings froze in their first update, docs/performance.md). The pool's size is read from
+    # NPROC when the CPU client starts; with one thread the kernels never split. jaxlib >= 0.11.1
+    # no longer splits them at all, so the GPU machine is left alone.
+    if _jaxlib.startswith("0.10."):
+        _os.environ.setdefault("NPROC", "1")
 
     try:
         __version__ = version("fcg")

@@ -120,17 +120,19 @@ class Task:
 
     args: tuple[str, ...]
     startup_s: float
+    random_window_s: float = 12.0  # a "random" kill lands 0-this many s after the trainer registered
 
 
 TOY = Task(("--preset", "toy"), startup_s=120.0)
 
 
-def real_env_task(dataset_root: str) -> Task:
+def real_env_task(dataset_root: str, random_window_s: float = 12.0) -> Task:
     """The smoke preset on the MJX env (UR5e + hand, a baked dataset), 4 envs x 4 steps an update.
     A cold compile of the update takes minutes on the loaded 2-core CPU."""
     sets = {"dataset.root": dataset_root, "ppo.num_envs": 4, "ppo.rollout_steps": 4, "ppo.num_minibatches": 2,
             "ppo.update_epochs": 1, "logging.tensorboard": "false"}  # fmt: skip
-    return Task(("--preset", "smoke", *(a for k, v in sets.items() for a in ("--set", f"{k}={v}"))), 1200.0)
+    args = ("--preset", "smoke", *(a for k, v in sets.items() for a in ("--set", f"{k}={v}")))
+    return Task(args, startup_s=1200.0, random_window_s=random_window_s)
 
 
 def kill_and_resume(
@@ -138,7 +140,8 @@ def kill_and_resume(
 ) -> list[Kill]:
     """Kill one process per entry of ``moments`` (after resuming the previous), then finish.
 
-    ``random``: 0-12 s after the process registered (import, compile, training alike);
+    ``random``: 0 to ``task.random_window_s`` after the process registered (import, compile,
+    training alike);
     ``after-checkpoint``: 0-1 interval after its first checkpoint; ``checkpoint-write``: while
     a checkpoint's temp file is being written.
     """
@@ -196,7 +199,7 @@ def kill_and_resume(
                     ), "no checkpoint written"
                     time.sleep(rng.uniform(0.0, INTERVAL_S))
                 else:
-                    time.sleep(rng.uniform(0.0, 12.0))
+                    time.sleep(rng.uniform(0.0, task.random_window_s))
             assert proc.poll() is None, f"the trainer ended before the kill: {log_path.read_text()}"
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=30)
@@ -280,4 +283,21 @@ def test_kills_of_a_real_env_run_then_resume_to_the_end(tmp_path, smoke_dataset)
     log = kill_and_resume(
         tmp_path, ["after-checkpoint", "random", "checkpoint-write"], 3200, seed=2, task=task
     )
+    _report(log, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(5400)  # one cold compile of the update (4-12 min here), then 20 cached restarts
+def test_twenty_kills_of_a_real_env_run_then_resume_to_the_end(tmp_path, smoke_dataset):
+    """Issue 9's 20 kills on the smoke preset's MJX env: 7 within an interval after a checkpoint,
+    7 at a random moment 0-60 s after the trainer registered (building the env, tracing, loading
+    the cached update, the first update, training), 6 inside a checkpoint write; resumed each time.
+
+    The first kill waits for a checkpoint, so the cold compile lands in the persistent compilation
+    cache (``<runs root>/.jax-cache``) once and every later process loads it."""
+    task = real_env_task(smoke_dataset.dataset.root, random_window_s=60.0)
+    moments = ["after-checkpoint", "random", "checkpoint-write"] * 7
+    seed = int(time.time())
+    print(f"seed {seed}")
+    log = kill_and_resume(tmp_path, moments[:20], 6400, seed=seed, task=task)
     _report(log, tmp_path)
