@@ -294,7 +294,7 @@ def test_twenty_kills_of_a_real_env_run_then_resume_to_the_end(tmp_path, smoke_d
     the cached update, the first update, training), 6 inside a checkpoint write; resumed each time.
 
     The first kill waits for a checkpoint, so the cold compile lands in the persistent compilation
-    cache (``<runs root>/.jax-cache``) once and every later process loads it."""
+    cache (``$FCG_HOME/jax-cache``, under tmp here) once and every later process loads it."""
     task = real_env_task(smoke_dataset.dataset.root, random_window_s=60.0)
     moments = ["after-checkpoint", "random", "checkpoint-write"] * 7
     seed = int(time.time())
