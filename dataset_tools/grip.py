@@ -100,11 +100,7 @@ class GripScene:
         free = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self.obj_qpos = int(self.m.jnt_qposadr[free])
         self.obj_body = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, "object")
-        arm_joints = {int(self.m.dof_jntid[d]) for d in self.chain.arm_dof}
-        self.arm_act = np.array(
-            [a for a in range(self.m.nu) if int(self.m.actuator_trnid[a, 0]) in arm_joints]
-        )
-        self.hand_act = np.array([a for a in range(self.m.nu) if a not in set(self.arm_act.tolist())])
+        self.arm_act, self.hand_act = self.chain.arm_act, self.chain.hand_act
         self.hand_range = self.m.actuator_ctrlrange[self.hand_act]
         self.tip_index = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_SITE, "tip_index")
         self.joint_qpos = np.array([self.m.jnt_qposadr[mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, n)]
@@ -172,7 +168,11 @@ class GripScene:
     # ------------------------------------------------------------ control
 
     def _ik(self, target_pos: np.ndarray, target_quat: np.ndarray) -> np.ndarray:
-        """The env's ``_ik``: DLS from the current arm, ``robot.ik_iterations`` updates, clipped."""
+        """The env's ``_ik`` in its MuJoCo-Jacobian form: DLS from the current arm,
+        ``robot.ik_iterations`` updates, clipped. For this UR5e scene the env runs the same step in
+        closed form (``fcg.robot.kinematics.solve_ik``, equal per step: tests/test_env_starts.py),
+        which also caps each iteration's joint step at 0.5 rad; no cap here (the grip test's
+        per-step targets are small)."""
         m, s, c = self.m, self._scratch, self.chain
         s.qpos[:] = self.d.qpos
         q = s.qpos[c.arm_qpos].copy()

@@ -111,8 +111,8 @@ def evaluate_run(
         "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
     }  # fmt: skip
     if config.env.kind == "mjx":
-        results["dataset"] = {"root": str(dataset_root(config.dataset)),
-                              "hash": dataset_hash(dataset_root(config.dataset)),
+        root = dataset_root(config.dataset)
+        results["dataset"] = {"root": str(root), "hash": dataset_hash(root),
                               "trained_on": run.meta().get("dataset_hash")}  # fmt: skip
     for i, name in enumerate(splits):
         env = eval_env(config, name)

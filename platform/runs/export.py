@@ -23,7 +23,7 @@ from fcg.dataset_tools.paths import dataset_root
 from fcg.errors import RunError
 from fcg.evaluate.rollouts import dataset_hash
 from fcg.runs.registry import Registry, Run, now_iso
-from fcg.train.checkpoint import CheckpointError, checkpoint_name, list_checkpoints
+from fcg.train.checkpoint import CheckpointError, list_checkpoints
 from fcg.utils.atomic import atomic_open
 
 OPTIMISER_LEAF = ".opt_state"  # leaf paths of TrainState.opt_state start with this (ppo.TrainState)
@@ -87,10 +87,9 @@ def export_policy(
             "dataset_hash": digest,
         },
     )  # fmt: skip
-    meta = strip_optimiser(checkpoint, export.checkpoints / checkpoint_name(_env_steps(checkpoint)))
-    for item in ("metrics.jsonl",):
-        if (run.path / item).is_file():
-            shutil.copy2(run.path / item, export.path / item)
+    meta = strip_optimiser(checkpoint, export.checkpoints / checkpoint.name)
+    if (run.path / "metrics.jsonl").is_file():
+        shutil.copy2(run.path / "metrics.jsonl", export.path / "metrics.jsonl")
     for item in run.eval_dir.glob("*"):
         if item.is_file():
             shutil.copy2(item, export.eval_dir / item.name)
@@ -99,7 +98,3 @@ def export_policy(
         updates=meta.get("update"), curriculum_stage=(meta.get("curriculum") or {}).get("stage"),
     )  # fmt: skip
     return export
-
-
-def _env_steps(checkpoint: Path) -> int:
-    return int(checkpoint.stem.split("-")[1])
