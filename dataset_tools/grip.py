@@ -11,19 +11,19 @@ to the joint ranges) turns it into arm targets, ``env.substeps`` physics steps f
   the hand at the target grasp with its target joints, the flexion joints ramped to their closed
   limit over ``eval.close_steps`` (opposition kept, ``fcg.env.scripted.closing_fingers``), then
   the hand lifted ``eval.lift_height`` straight up over ``eval.lift_steps``; held iff
-  ``fcg.env.scripted.grasp_held`` (object risen, hand within the hold tolerances of the target in
-  the object frame). The object weighs the heavy end of its category's mass distribution.
+  ``fcg.env.scripted.grasp_held`` (object risen, the index fingertip within ``eval.index_tolerance``
+  of where it was at the pre-grasp, object frame). The object weighs the heavy end of its
+  category's mass distribution.
 - :func:`reach_test` runs the reference controller (``fcg.env.scripted.approach_goal``, the logic
   of ``grasp_approach_action``) from the stage-1 start (the open hand ``NEAR_OFFSET`` behind the
   target along the palm normal) until the r_T condition holds; reached iff it holds within
   ``env.episode_steps`` with the object moved less than ``REACH_PUSH_LIMIT``.
 
-Besides eval's verdict the hold test reports two looser readings (not used as ``ok``):
-``functional`` (risen, and the index tip within the hold position tolerance of where it was at
-the pre-grasp: the paper's "object stays in the hand and the index finger on the trigger") and
-``constraint_holds`` (risen, index tip within r_T's 1 cm and the hand within 0.15 rad: the
-constraint representation's success with the explicit grasp's hand, which both the constraint
-target and the scripted constraint controller use).
+Besides eval's verdict the hold test reports how far the hand slipped against the target in the
+object frame (``slip_pos``, ``slip_rot``: diagnostics, not judged) and ``constraint_holds`` (risen,
+index tip within r_T's 1 cm and the hand within 0.15 rad: the constraint representation's success
+with the explicit grasp's hand, which both the constraint target and the scripted constraint
+controller use).
 
 ``python -m fcg.dataset_tools.grip DATASET`` runs both on every instance of a baked dataset.
 """
@@ -49,14 +49,13 @@ SETTLE_STEPS = 3  # control steps the hand holds the pre-grasp before closing (t
 class HoldResult:
     """Outcome of one close-and-lift test (lengths m, angles rad)."""
 
-    holds: bool  # grasp_held after the lift
+    holds: bool  # grasp_held after the lift: risen, index tip within eval.index_tolerance
     lifted: float  # object's lowest point above the table after the lift
     slip_pos: float  # hand position error vs. the target grasp, object frame, after the lift
     slip_rot: float  # hand rotation error vs. the target grasp after the lift
     index_error: float  # index fingertip after the lift vs. where it was at the pre-grasp, object frame
     settle_push: float  # horizontal object displacement while the hand holds the pre-grasp before closing
     mass: float  # kg
-    functional: bool  # the paper's wording: lifted and the index tip still within the position tolerance
     constraint_holds: bool  # constraint r_T's tolerances after the lift: index tip < 1 cm, < 0.15 rad
 
 
@@ -249,16 +248,12 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
         )
     dpos, dhr, _ = scene.errors()
     lifted = scene.clearance()
-    held = bool(grasp_held(dpos, dhr, lifted, e.lift_height, e.lift_fraction, e.hold_position_tolerance,
-                           e.hold_rotation_tolerance))  # fmt: skip
     index_error = float(np.linalg.norm(scene.index_tip_local() - index_goal))
-    risen = lifted >= e.lift_fraction * e.lift_height
-    functional = risen and index_error < e.hold_position_tolerance
+    held = bool(grasp_held(index_error, lifted, e.lift_height, e.lift_fraction, e.index_tolerance))
     r = scene.cfg.reward
+    risen = lifted >= e.lift_fraction * e.lift_height
     constraint = risen and index_error < r.threshold_position and dhr < r.threshold_rotation
-    return HoldResult(
-        held, lifted, dpos, dhr, index_error, settle_push, mass, bool(functional), bool(constraint)
-    )
+    return HoldResult(held, lifted, dpos, dhr, index_error, settle_push, mass, bool(constraint))
 
 
 def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
@@ -322,19 +317,19 @@ MAX_GRIP_TRIALS = 24  # candidates the close-and-lift test tries per instance (b
 
 
 def _score(report: GripReport, config: Config) -> tuple:
-    """Ranking of tried grasps: both tests passed, then held, then held functionally
-    (:class:`HoldResult`), then reached, then the smaller slip (in tolerances)."""
-    e = config.eval
+    """Ranking of tried grasps: both tests passed, then held, then reached, then risen, then the
+    smaller index displacement (:class:`HoldResult`)."""
     h = report.hold
-    slip = h.slip_pos / e.hold_position_tolerance + h.slip_rot / e.hold_rotation_tolerance
-    return (report.ok, h.holds, h.functional, report.reach.reached, -slip if np.isfinite(slip) else -np.inf)
+    risen = bool(h.lifted >= config.eval.lift_fraction * config.eval.lift_height)
+    shift = -h.index_error if np.isfinite(h.index_error) else -np.inf
+    return (report.ok, h.holds, report.reach.reached, risen, shift)
 
 
 def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config: Config | None = None,
                  max_trials: int = MAX_GRIP_TRIALS) -> tuple[int, dict]:  # fmt: skip
     """Index of the first of ``candidates`` (ExplicitGrasp-like, best-ranked first) that holds
     (:func:`hold_test`) and is reached (:func:`reach_test`), trying at most ``max_trials``; if
-    none holds, the least slipping tried one that is reached (else the least slipping). Returns ``(index, report)`` with the report's
+    none holds, the best-ranked (:func:`_score`) tried one that is reached (else the best-ranked). Returns ``(index, report)`` with the report's
     ``ok``, ``hold``, ``reach``, ``tried`` and ``held`` (how many of the tried held)."""
     config = Config() if config is None else config
     mass = heavy_mass(category, config)
@@ -349,7 +344,7 @@ def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config:
             break
     ranked = sorted(results, key=lambda i: _score(results[i], config), reverse=True)
     best = ranked[0]
-    if not results[best].hold.holds:  # none held: keep the least slipping one the approach reaches
+    if not results[best].hold.holds:  # none held: keep the best-ranked one the approach reaches
         for i in ranked:
             g = candidates[i]
             results[i] = GripReport(results[i].hold, reach_test(scene, g.hand_pos, g.hand_quat, g.joints))
@@ -399,15 +394,15 @@ def _main(argv: Sequence[str] | None = None) -> int:
             reports[folder] = check_instance(folder)
             progress.advance(task)
     table = Table(title=f"grip check: {args.dataset}")
-    for col in ("instance", "holds", "lifted mm", "slip mm", "slip deg", "index mm", "functional", "constr.", "settle mm",
+    for col in ("instance", "holds", "lifted mm", "index mm", "slip mm", "slip deg", "constr.", "settle mm",
                 "reach", "steps", "push mm", "ok"):  # fmt: skip
         table.add_column(col, justify="right")
     per_category: dict[str, list[GripReport]] = {}
     for folder, rep in reports.items():
         h, r = rep.hold, rep.reach
         per_category.setdefault(folder.parent.name, []).append(rep)
-        table.add_row(folder.name, "yes" if h.holds else "NO", f"{h.lifted * 1000:.0f}", f"{h.slip_pos * 1000:.1f}",
-                      f"{np.degrees(h.slip_rot):.1f}", f"{h.index_error * 1000:.0f}", "yes" if h.functional else "no",
+        table.add_row(folder.name, "yes" if h.holds else "NO", f"{h.lifted * 1000:.0f}", f"{h.index_error * 1000:.0f}",
+                      f"{h.slip_pos * 1000:.1f}", f"{np.degrees(h.slip_rot):.1f}",
                       "yes" if h.constraint_holds else "no",
                       f"{h.settle_push * 1000:.1f}", "yes" if r.reached else "NO",
                       str(r.steps), f"{r.push * 1000:.1f}", "ok" if rep.ok else "FAIL")  # fmt: skip
@@ -415,7 +410,6 @@ def _main(argv: Sequence[str] | None = None) -> int:
     for category, reps in per_category.items():
         n = len(reps)
         console.print(f"{category}: holds {sum(r.hold.holds for r in reps)}/{n}, "
-                      f"functional {sum(r.hold.functional for r in reps)}/{n}, "
                       f"constraint {sum(r.hold.constraint_holds for r in reps)}/{n}, "
                       f"reach {sum(r.reach.reached for r in reps)}/{n}, both {sum(r.ok for r in reps)}/{n}")  # fmt: skip
     return 0 if all(r.ok for r in reports.values()) else 1

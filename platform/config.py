@@ -329,11 +329,11 @@ class EvalConfig(Section):
     lift_fraction: float = Field(
         0.5, gt=0, le=1, description="explicit: the object's lowest point must rise this share of lift_height"
     )
-    hold_position_tolerance: float = Field(
-        0.02, gt=0, description="explicit: hand position error vs. the target after the lift, m"
-    )
-    hold_rotation_tolerance: float = Field(
-        0.3, gt=0, description="explicit: hand rotation error vs. the target after the lift, rad"
+    index_tolerance: float = Field(
+        0.02,
+        gt=0,
+        description="explicit: the index fingertip may move this far in the object frame from the "
+        "pre-grasp to the end of the lift (the functional condition), m",
     )
     record_rollouts: int = Field(3, ge=0, description="episodes written to MCAP per eval")
     num_envs: int = Field(1024, ge=1)

@@ -140,15 +140,17 @@ def test_hull_surface_is_the_signed_distance_to_the_union():
     np.testing.assert_allclose(surface(points), [-0.5, 0.5, -0.5, 1.0, 1.5], atol=1e-9)
 
 
-def test_score_prefers_held_then_functional_then_reached():
+def test_score_prefers_held_then_reached_then_risen_then_the_smaller_index_shift():
     cfg = Config()
 
-    def rep(holds, functional, reached, slip):
-        hold = grip.HoldResult(holds, 0.1, slip, 0.0, 0.0, 0.0, 1.0, functional, False)
+    def rep(holds, reached, lifted, index_error):
+        hold = grip.HoldResult(holds, lifted, 0.0, 0.0, index_error, 0.0, 1.0, False)
         return grip.GripReport(hold, grip.ReachResult(reached, 10, 0.0, 0.0, 0.0, 0.0))
 
-    ranked = sorted([rep(False, False, True, 0.01), rep(False, True, False, 0.05), rep(True, True, False, 0.01),
-                     rep(False, False, True, 0.001)], key=lambda r: grip._score(r, cfg), reverse=True)  # fmt: skip
-    assert [(r.hold.holds, r.hold.functional, r.reach.reached, r.hold.slip_pos) for r in ranked] == [
-        (True, True, False, 0.01), (False, True, False, 0.05), (False, False, True, 0.001), (False, False, True, 0.01)
+    ranked = sorted([rep(False, True, 0.0, 0.01), rep(False, False, 0.1, 0.05), rep(True, False, 0.1, 0.01),
+                     rep(False, True, 0.0, 0.001), rep(False, True, 0.1, 0.05)],
+                    key=lambda r: grip._score(r, cfg), reverse=True)  # fmt: skip
+    assert [(r.hold.holds, r.reach.reached, r.hold.lifted, r.hold.index_error) for r in ranked] == [
+        (True, False, 0.1, 0.01), (False, True, 0.1, 0.05), (False, True, 0.0, 0.001), (False, True, 0.0, 0.01),
+        (False, False, 0.1, 0.05)
     ]  # fmt: skip

@@ -11,6 +11,7 @@ import pytest
 from fcg.config import load_config
 from fcg.env import make_env
 from fcg.env.scripted import grasp_approach_action, grasp_lift_action
+from fcg.env.starts import FINGERS
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(2400)]  # compiles take 5-15 min under load
 NUM_ENVS = 3  # one slot per instance in eval mode
@@ -107,6 +108,15 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
     assert np.array_equal(np.asarray(state.info["instance_id"]), slots)
     started, ended = np.full(n, -1), np.full(n, -1)
     hold_z, top_z = np.zeros(n), np.full(n, -np.inf)
+    hold_tip = np.zeros((n, 3))
+    tip_site = env.tip_sites[FINGERS.index("index")]
+
+    def index_tip_local(state):
+        d = state.data
+        rel = np.asarray(d.site_xpos[:, tip_site] - d.xpos[:, env.object_body])
+        rot = np.asarray(d.xmat[:, env.object_body])  # object axes as columns
+        return np.einsum("nji,nj->ni", rot, rel)
+
     keys = iter(jax.random.split(jax.random.PRNGKey(8), 400))
     for t in range(400):
         testing = (started >= 0) & (ended < 0)
@@ -118,10 +128,15 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
         new = (m["pregrasp"] > 0) & (started < 0)
         started[new], hold_z[new] = t, hand_z[new]
         done = np.asarray(state.done) & (ended < 0)
-        held = (m["lift_clearance"] >= e.lift_fraction * e.lift_height) & (
-            m["dist/pos"] < e.hold_position_tolerance
+        tip = index_tip_local(state)
+        hold_tip[new] = tip[new]
+        live = (started >= 0) & (ended < 0) & ~done  # the data still holds this attempt (no auto-reset yet)
+        np.testing.assert_allclose(
+            m["index_shift"][live], np.linalg.norm(tip - hold_tip, axis=1)[live], atol=1e-5
         )
-        held &= m["dist/rot"] < e.hold_rotation_tolerance
+        held = (m["lift_clearance"] >= e.lift_fraction * e.lift_height) & (
+            m["index_shift"] < e.index_tolerance
+        )
         assert np.array_equal(m["success"][done] > 0, held[done] & (started[done] >= 0))
         rising = testing & ~done
         top_z[rising] = np.maximum(top_z[rising], hand_z[rising])

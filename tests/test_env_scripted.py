@@ -36,12 +36,12 @@ def test_lift_goal_rises_linearly_then_holds():
     np.testing.assert_allclose(lift_goal(hold, 7, 3, 0.15), [0.4, 0.1, 0.35], atol=1e-6)
 
 
-def test_grasp_held_needs_lift_and_the_grasp_kept():
-    args = (0.15, 0.5, 0.02, 0.3)
-    assert bool(grasp_held(0.01, 0.1, 0.08, *args))
-    assert not bool(grasp_held(0.01, 0.1, 0.07, *args))  # left behind: below half the lift
-    assert not bool(grasp_held(0.03, 0.1, 0.14, *args))  # slipped in the hand
-    assert not bool(grasp_held(0.01, 0.35, 0.14, *args))  # turned in the hand
+def test_grasp_held_needs_lift_and_the_index_kept():
+    args = (0.15, 0.5, 0.02)  # lift height, lift fraction, index tolerance
+    assert bool(grasp_held(0.01, 0.08, *args))
+    assert bool(grasp_held(0.019, 0.14, *args))
+    assert not bool(grasp_held(0.01, 0.07, *args))  # left behind: below half the lift
+    assert not bool(grasp_held(0.021, 0.14, *args))  # the index slid off the trigger
 
 
 def test_approach_lines_up_behind_the_palm_then_moves_in():

@@ -403,11 +403,12 @@ class Env:
         joints = d.qpos[self.hand_qpos]
         target = self.targets[inst]
         dhr = quat_distance(hand_quat_o, target[3:7])
+        index_local = point_to_frame(obj_pos, obj_quat, tips[index])
         if self.representation == "explicit":
             dpos = jnp.linalg.norm(hand_pos_o - target[:3])
             dhj = jnp.mean(jnp.abs(joints - target[7:12]))
         else:
-            dpos = jnp.linalg.norm(point_to_frame(obj_pos, obj_quat, tips[index]) - target[:3])
+            dpos = jnp.linalg.norm(index_local - target[:3])
             dhj = jnp.zeros(())
         verts_z = obj_pos[2] + quat_rotate(obj_quat, self.vertices[inst])[:, 2]
         clearance = jnp.min(verts_z) - self.table_height
@@ -424,6 +425,7 @@ class Env:
             "joints": joints,
             "obj_pos": obj_pos,
             "obj_quat": obj_quat,
+            "index_local": index_local,
             "point_sdf": point_sdf,
             "hold_sdf": hold_sdf,
             "dpos": dpos,
@@ -591,6 +593,7 @@ class Env:
         metrics = {f"reward/{t}": zeros for t in self.terms}
         names = ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda", "lift_clearance")
         names += ("pregrasp",) if self.mode == "eval" else ()
+        names += ("index_shift",) if self._runs_grasp_test() else ()
         for name in names + ("dist/pos", "dist/rot", "dist/joints"):
             metrics[name] = zeros
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
@@ -681,7 +684,7 @@ class Env:
             **{"lambda": safe(R.lam(q["dpos"], q["dhr"], self.cfg.robot.hand_length, r.hr_prox))},
             **{"dist/pos": safe(q["dpos"]), "dist/rot": safe(q["dhr"]), "dist/joints": safe(q["dhj"])},
             lift_clearance=safe(q["clearance"]),
-            **{k: (v & ~bad).astype(jnp.float32) for k, v in outcome_metrics.items()},
+            **{k: jnp.where(bad, 0.0, v.astype(jnp.float32)) for k, v in outcome_metrics.items()},
         )
         info = {**info, **test_info, "prev": self._prev(q), "rng": k_next, "truncated": truncated}
         # auto-reset: a fresh draw for done envs (the step's own obs is kept as final_obs)
@@ -717,6 +720,7 @@ class Env:
             "hold_pos": jnp.zeros(3),
             "hold_quat": jnp.array([1.0, 0.0, 0.0, 0.0]),
             "hold_fingers": jnp.zeros(5),
+            "hold_index": jnp.zeros(3),
         }
 
     def _grasp_test_action(self, d, info, action):
@@ -745,7 +749,8 @@ class Env:
         r_T condition ``reached``. Train: success = finished = r_T. Eval, constraint: the same, and
         ``pregrasp`` = the constraint met (lifted or not). Eval, explicit: r_T is the pre-grasp; it
         starts the close-and-lift test, and the attempt finishes when the lift does, successful
-        iff :func:`fcg.env.scripted.grasp_held`; the step limit does not cut a running test."""
+        iff :func:`fcg.env.scripted.grasp_held` (``index_shift``: the index fingertip's displacement
+        in the object frame since the pre-grasp); the step limit does not cut a running test."""
         no = jnp.zeros((), bool)
         if self.mode == "train":
             return reached, reached, no, {}, {}
@@ -759,16 +764,18 @@ class Env:
         pregrasp = reached & (phase == 0)
         closed = (phase == 1) & (count + 1 >= e.close_steps)
         lifted = (phase == 2) & (count + 1 >= e.lift_steps)
-        held = grasp_held(q["dpos"], q["dhr"], q["clearance"], e.lift_height, e.lift_fraction,
-                          e.hold_position_tolerance, e.hold_rotation_tolerance)  # fmt: skip
+        index_shift = jnp.where(phase > 0, jnp.linalg.norm(q["index_local"] - info["hold_index"]), 0.0)
+        held = grasp_held(index_shift, q["clearance"], e.lift_height, e.lift_fraction, e.index_tolerance)
         updates = {
             "test_phase": jnp.where(pregrasp, 1, jnp.where(closed, 2, phase)),
             "test_count": jnp.where(pregrasp | closed, 0, count + 1),
             "hold_pos": jnp.where(pregrasp, q["hand_pos"], info["hold_pos"]),
             "hold_quat": jnp.where(pregrasp, q["hand_quat"], info["hold_quat"]),
             "hold_fingers": jnp.where(pregrasp, info["finger_target"], info["hold_fingers"]),
+            "hold_index": jnp.where(pregrasp, q["index_local"], info["hold_index"]),
         }
-        return lifted & held, lifted, pregrasp | (phase > 0), {"pregrasp": pregrasp}, updates
+        metrics = {"pregrasp": pregrasp, "index_shift": index_shift}
+        return lifted & held, lifted, pregrasp | (phase > 0), metrics, updates
 
     def trace_frame(self, state: State, count: int) -> dict[str, jnp.ndarray]:
         """What a recorded step of the first ``count`` slots needs (world frame, ``[count, ...]``):
