@@ -1,4 +1,5 @@
-# GPU call: train (or resume) one run for MINUTES, then evaluate it if EVAL=1 (docs/results.md).
+# GPU call: train (or resume) one run for MINUTES, then evaluate it if EVAL=1 (EVAL_ARGS, EVAL_TIMEOUT
+# seconds, default 240; docs/results.md).
 # Usage on the device, from the repo root, carry [".whl", ".data", ".gpu-runs"]:
 #   bash docs/gpu-scripts/train.sh PRESET NAME MINUTES [--set k=v ...]
 # The run folder travels as one archive, .gpu-runs/<NAME>.tgz (the device returns at most 8 files
@@ -19,7 +20,7 @@ else
     --set dataset.root=$R/.data/paper --set logging.checkpoint_every_min=2 --set logging.keep_checkpoints=1 "$@" \
     2>&1 | grep -v -i warp | tail -20
 fi
-if [ "${EVAL:-0}" = 1 ]; then python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30; fi
+if [ "${EVAL:-0}" = 1 ]; then timeout ${EVAL_TIMEOUT:-240} python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30; fi
 RUN=$(ls -d /tmp/runs/*/ | head -1); RUN=${RUN%/}
 tar -czf $OUT/$NAME.tgz -C /tmp/runs $(basename $RUN) && cp $RUN/metrics.jsonl $RUN/meta.json $OUT/
 [ -d $RUN/eval ] && cp $RUN/eval/results.json $RUN/eval/results.md $OUT/ 2>/dev/null

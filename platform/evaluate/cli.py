@@ -23,6 +23,9 @@ def register(app: typer.Typer) -> None:
         dataset: str = typer.Option(
             None, "--dataset", help="evaluate on this baked dataset (folder or name)"
         ),
+        num_envs: int = typer.Option(
+            None, "--num-envs", help="parallel envs (default: the run's eval.num_envs; fewer on a CPU)"
+        ),
     ) -> None:
         """Evaluate a checkpoint with the paper's protocol; writes <run>/eval/results.{json,md}."""
         from fcg.dataset_tools.paths import resolve_dataset
@@ -35,6 +38,8 @@ def register(app: typer.Typer) -> None:
             raise ConfigError(f"--split {split!r}: use one of {', '.join(valid)}")
         if attempts is not None and attempts < 1:
             raise ConfigError(f"--attempts must be >= 1, got {attempts}")
+        if num_envs is not None and num_envs < 1:
+            raise ConfigError(f"--num-envs must be >= 1, got {num_envs}")
         run, checkpoint = resolve_target(target, root)
         console.print(f"evaluating {run.id} / {checkpoint.name}")
         with Progress(console=console) as progress:
@@ -46,6 +51,8 @@ def register(app: typer.Typer) -> None:
                 progress.update(tasks[name], completed=done)
 
             folder = None if dataset is None else resolve_dataset(dataset)
-            results = evaluate_run(run, checkpoint, split, attempts, seed, progress=report, dataset=folder)
+            results = evaluate_run(
+                run, checkpoint, split, attempts, seed, progress=report, dataset=folder, num_envs=num_envs
+            )
         console.print(Markdown(markdown(results)))
         console.print(f"wrote {run.eval_dir / 'results.json'} and results.md")

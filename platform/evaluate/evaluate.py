@@ -91,12 +91,16 @@ def evaluate_run(
     seed: int = 0,
     progress: Callable[[str, int, int], None] | None = None,
     dataset: Path | None = None,
+    num_envs: int | None = None,
 ) -> dict[str, Any]:
     """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``.
 
     ``dataset`` evaluates on another baked dataset than the run's (its own train/test split);
-    the results name both datasets' hashes."""
+    the results name both datasets' hashes. ``num_envs`` replaces the run's ``eval.num_envs``
+    (a policy trained on a GPU evaluated on a CPU); it does not change what is measured."""
     config = run.config()
+    if num_envs is not None:
+        config.eval.num_envs = num_envs
     if dataset is None:
         check_dataset(run, config)
     else:
