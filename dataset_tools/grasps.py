@@ -368,6 +368,10 @@ PENETRATION_LIMIT = 0.003  # candidates with a digit deeper than this inside the
 # palm from the grip's back to its side; on a mug handle the palm stays on the outer bar.
 ROLL_LIMIT_DEG = {"drill": 90.0, "spray_bottle": 90.0, "mug": 45.0}
 ROLL_STEP_DEG = 10.0
+# Enclosing grasps first: up to this roll the palm lies on the grip's back and the thumb wraps its
+# other side, opposing the fingers (the close-and-lift test holds them); a palm rolled further onto
+# the grip's side leaves the thumb pointing up the grip, opposing nothing, and the object slips out.
+ENCLOSING_ROLL_DEG = 40.0
 # Pitching the hand about its finger axis (hand x; negative: the palm faces down onto the handle,
 # the wrist higher) keeps the index through a mug's opening and the fingers round its bar, and
 # lifts the palm's little-finger edge off the table, as a human grasps a low handle; a pistol
@@ -378,11 +382,19 @@ PITCH_PENALTY = 0.04  # metres of palm gap per radian of pitch (10 deg: 7 mm, mo
 # A mug's index curls through the handle's opening (straight, it would only poke into the hole
 # from the side with the palm beside the mug).
 MIN_INDEX_FLEXION = {"mug": 1.2}
-SLIDE_STEP = 0.004  # index target positions along a mug handle's opening
+SLIDE_STEP = 0.004  # index target positions along a mug handle's opening or down a trigger's face
+# A trigger's lower part: the index may press up to this far below the trigger's centre (the
+# drills' and sprays' triggers are 20-48 mm tall), on its face (_trigger_targets).
+TRIGGER_SLIDE_LIMIT = 0.012
+TRIGGER_SEAT_RANGE = 0.002  # per SLIDE_STEP: an 18 deg lever slant moves the face 1.3 mm
+TRIGGER_SEAT_STEP = 0.00025
+TRIGGER_FACE_PROBE = 0.001
+TRIGGER_FACE_COS = 0.8  # the face's normal within 37 deg of the trigger's press direction
 SLIDE_PENALTY = 0.2  # metres of palm gap per metre of slide (1 cm: 2 mm)
 ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
 PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
 MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
+APPROACH_SAMPLES = 6  # poses along the open hand's approach where the open thumb is checked
 _CLOSE_STEPS = 61  # joint values tried from open to closed (0.025 rad apart for the fingers)
 
 
@@ -476,21 +488,63 @@ def hand_mesh_clearance(mesh, frame: np.ndarray, pos: np.ndarray, joints: np.nda
     return {"palm": float(_palm_gap(surface, frame, pos)), "digits": float(digits.min())}
 
 
-def _slides(obj: GeneratedObject, surface: _Surface) -> np.ndarray:
-    """Offsets of the index target along :func:`functional_axis` that keep its function: a
-    trigger is one point (0 only); a mug's index may pass anywhere through the handle's opening,
-    i.e. up to one index radius (+ ``CONTACT_TOLERANCE``) short of where the line from the opening
-    centre along the handle bar leaves the hole (found on the mesh), in ``SLIDE_STEP`` steps."""
+def _open_thumb_clearance(surface: _Surface, frames: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """[N]: the open thumb's smallest clearance along the open hand's straight approach to each
+    pose (``APPROACH_DISTANCE`` before it along the palm normal, in ``APPROACH_SAMPLES`` steps):
+    the stage-1 start and the reference controller move the open hand in along that line, and
+    an open thumb inside the object there knocks it over."""
+    back = np.linspace(0.0, APPROACH_DISTANCE, APPROACH_SAMPLES)
+    starts = pos[:, None] - back[None, :, None] * frames[:, None, :, 2]  # [N, B, 3]
+    clear = _capsule_clearance(surface, frames[:, None], starts, open_hand_joints(), [0])[..., 0]
+    return clear.min(axis=1)
+
+
+def _slides(obj: GeneratedObject, surface: _Surface) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets of the index target along :func:`functional_axis` that keep its function, and the
+    targets ``[S, 3]`` there.
+
+    A mug's index may pass anywhere through the handle's opening, i.e. up to one index radius (+
+    ``CONTACT_TOLERANCE``) short of where the line from the opening centre along the handle bar
+    leaves the hole (found on the mesh), in ``SLIDE_STEP`` steps. A trigger may be pressed on
+    any part of its face below its centre (:func:`_trigger_targets`)."""
+    centre, axis = index_target(obj), functional_axis(obj)
     if obj.category != "mug":
-        return np.zeros(1)
-    axis, centre = functional_axis(obj), index_target(obj)
+        return _trigger_targets(centre, axis, -_unit(obj.parts["trigger_press_dir"]), surface)
     probe = np.arange(0.0, 0.1, 0.001)
     reach = []
     for sign in (1.0, -1.0):
         inside = surface(centre + sign * probe[:, None] * axis) < 0.0
         wall = probe[inside.argmax()] if inside.any() else 0.0  # open to that side: no slide there
         reach.append(max(wall - hand.INDEX.radius - CONTACT_TOLERANCE, 0.0))
-    return np.arange(-np.floor(reach[1] / SLIDE_STEP), np.floor(reach[0] / SLIDE_STEP) + 1) * SLIDE_STEP
+    slides = np.arange(-np.floor(reach[1] / SLIDE_STEP), np.floor(reach[0] / SLIDE_STEP) + 1) * SLIDE_STEP
+    return slides, centre + slides[:, None] * axis
+
+
+def _trigger_targets(
+    centre: np.ndarray, axis: np.ndarray, outward: np.ndarray, surface: _Surface
+) -> tuple[np.ndarray, np.ndarray]:
+    """Index targets down a trigger's face: from ``centre`` (one finger radius off the face along
+    its ``outward`` normal) every ``SLIDE_STEP`` down the grip ``axis``, re-seated along ``outward``
+    one finger radius off the ``surface`` (within ``TRIGGER_SEAT_RANGE`` of the previous seat: a
+    slanted or curved lever), while the face there still faces ``outward`` (within
+    ``TRIGGER_FACE_COS``; past the trigger's end the seat would lie on its rounded edge or beyond)
+    and at most ``TRIGGER_SLIDE_LIMIT`` down. A finger pressing the lower part of a trigger leaves
+    the palm's top edge clear of the body above the trigger and lets the hand sit lower on the
+    grip. Returns the slides (0, then negative: down) and the targets ``[S, 3]``."""
+    seats = np.arange(-TRIGGER_SEAT_RANGE, TRIGGER_SEAT_RANGE + 1e-9, TRIGGER_SEAT_STEP)
+    slides, targets = [0.0], [np.asarray(centre, dtype=np.float64)]
+    while -slides[-1] + SLIDE_STEP <= TRIGGER_SLIDE_LIMIT + 1e-9:
+        probes = targets[-1] - SLIDE_STEP * axis + seats[:, None] * outward
+        touching = surface(probes) <= hand.INDEX.radius
+        if not touching.any() or touching.all():  # the face receded or came out beyond the range
+            break
+        seat = probes[len(seats) - 1 - int(np.argmax(touching[::-1]))]  # the outermost touching
+        rise = surface(seat + TRIGGER_FACE_PROBE * outward) - surface(seat)
+        if rise < TRIGGER_FACE_COS * TRIGGER_FACE_PROBE:  # the surface there does not face outward
+            break
+        slides.append(slides[-1] - SLIDE_STEP)
+        targets.append(seat)
+    return np.array(slides), np.array(targets)
 
 
 def _pitched(frames: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -513,14 +567,19 @@ def explicit_candidates(
        with the object upright on the table (plane at its lowest point), this hand (index at its
        flexion) and the open hand's approach to this pose and to the constraint's pose it implies
        (:func:`approach_table_clearance`) at least ``TABLE_MARGIN`` above the table;
-       palm and index not penetrating, no open digit deeper than ``PENETRATION_LIMIT``, palm
-       within ``PALM_CONTACT_BAND`` of the object.
+       palm and index not penetrating, no other open finger deeper than ``PENETRATION_LIMIT``
+       (the thumb's opposition is chosen in step 2), palm within ``PALM_CONTACT_BAND`` of the
+       object.
     2. For every candidate close the middle, ring+little and thumb until they touch
        (:func:`_close_digits`).
     3. Rank the candidates whose closed hand stays ``TABLE_MARGIN`` above the table: first those
-       without a digit deeper than ``PENETRATION_LIMIT`` in the object, then the most digits in
-       contact, then the palm closest to ``PALM_CLEARANCE`` (small penalties favour the nominal
-       roll, no pitch and no slide). Each palm candidate comes with its default thumb (the largest
+       without a digit deeper than ``PENETRATION_LIMIT`` in the object, then the enclosing ones
+       (roll within ``ENCLOSING_ROLL_DEG``; they are also the first of the ``MAX_CANDIDATES``
+       palms closed), then those whose open thumb (opposition 0) stays out of the object along
+       the open hand's approach (:func:`_open_thumb_clearance`: the stage-1 start and the
+       reference controller can reach them), then the most digits in contact, then
+       the palm closest to ``PALM_CLEARANCE`` (small penalties favour the nominal roll, no pitch
+       and no slide). Each palm candidate comes with its default thumb (the largest
        usable opposition) followed by its other usable thumb oppositions (``thumb_variant`` > 0).
     If no candidate has the palm near the object, the closest feasible palms are used; if none
     clears the table, :class:`DatasetError` names the instance. Returns ``[(grasp, report)]``; a
@@ -528,8 +587,9 @@ def explicit_candidates(
     table clearance (explicit and constraint hand), the index target, ``palm_rank`` and
     ``thumb_variant``. Geometry only: :func:`checked_grasps` tries them in physics.
     """
+    mesh_surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
     if hulls is None:
-        surface, table_z = _Surface(obj.mesh.vertices, obj.mesh.faces), float(obj.mesh.bounds[0][2])
+        surface, table_z = mesh_surface, float(obj.mesh.bounds[0][2])
     else:  # what the physics touches, standing on its lowest hull vertex as the env stands it
         surface, table_z = _HullSurface(hulls), float(np.asarray(hulls)[..., 2].min())
     lim = hand.ACTUATED_RANGE
@@ -539,10 +599,9 @@ def explicit_candidates(
     roll_limit, pitch_limit = ROLL_LIMIT_DEG[obj.category], PITCH_LIMIT_DEG[obj.category]
     rolls = np.radians(np.arange(-roll_limit, roll_limit + 1e-9, ROLL_STEP_DEG))
     pitches = np.radians(np.arange(-pitch_limit, pitch_limit + 1e-9, PITCH_STEP_DEG))
-    slides = _slides(obj, surface)
+    slides, targets = _slides(obj, mesh_surface)  # [S], [S, 3]: the trigger or opening is the mesh's
     axis = functional_axis(obj)
     frames = _pitched(_rotation_about(axis, rolls) @ functional_frame(obj), pitches)  # [R, T, 3, 3]
-    targets = index_target(obj) + slides[:, None] * axis  # [S, 3]
 
     joints = np.zeros((len(q_grid), 5))
     joints[:, i_index] = q_grid
@@ -569,9 +628,10 @@ def explicit_candidates(
     r, t, s_, q = cand.T
     c_frames, c_pos, c_joints = frames[r, t], pos[r, t, s_, q], joints[q]
     gap = _palm_gap(surface, c_frames, c_pos)
-    open_clear = _capsule_clearance(surface, c_frames, c_pos, c_joints, range(5))  # others open
-    feasible = (gap >= 0.0) & (open_clear[:, _INDEX] >= -CONTACT_TOLERANCE)
-    feasible &= open_clear.min(axis=-1) >= -PENETRATION_LIMIT  # the hand can open there
+    # the other fingers open; the thumb's opposition is chosen against the object (_close_digits)
+    open_clear = _capsule_clearance(surface, c_frames, c_pos, c_joints, range(1, 5))
+    feasible = (gap >= 0.0) & (open_clear[:, _INDEX - 1] >= -CONTACT_TOLERANCE)
+    feasible &= open_clear.min(axis=-1) >= -PENETRATION_LIMIT  # the fingers can open there
     c_cost = np.where(feasible, np.abs(gap - PALM_CLEARANCE) + cost[r, t, s_, q], np.inf)
     near = np.flatnonzero(feasible & (gap <= PALM_CONTACT_BAND))
     if len(near) == 0:  # the palm cannot reach the object: take the closest feasible palms
@@ -581,14 +641,18 @@ def explicit_candidates(
             f"{obj.instance_id}: no hand pose above the table puts the index fingertip on its target "
             "without penetrating"
         )
-    near = near[np.argsort(c_cost[near])[:MAX_CANDIDATES]]
+    side = np.abs(rolls[r]) > np.radians(ENCLOSING_ROLL_DEG)
+    near = near[np.lexsort((c_cost[near], side[near]))[:MAX_CANDIDATES]]  # enclosing palms first
     closed, contacts, (oppositions, thumb_flex, usable) = _close_digits(
         surface, c_frames[near], c_pos[near], c_joints[near]
     )
     worst = _capsule_clearance(surface, c_frames[near], c_pos[near], closed, range(5)).min(axis=1)
     penetrating = worst < -PENETRATION_LIMIT  # e.g. a digit already inside the object when open
     in_table = hand_table_clearance(c_frames[near], c_pos[near], closed, table_z) < TABLE_MARGIN
-    order = np.lexsort((c_cost[near], -contacts.sum(axis=1), penetrating, in_table))
+    thumb_blocked = _open_thumb_clearance(surface, c_frames[near], c_pos[near]) < -PENETRATION_LIMIT
+    order = np.lexsort(
+        (c_cost[near], -contacts.sum(axis=1), thumb_blocked, side[near], penetrating, in_table)
+    )
     if in_table[order[0]]:
         raise DatasetError(
             f"{obj.instance_id}: every closed functional grasp puts the hand less than "

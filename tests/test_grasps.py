@@ -12,10 +12,13 @@ from scipy.spatial.transform import Rotation
 from fcg.dataset_tools.generators import CATEGORIES, generate
 from fcg.dataset_tools.grasps import (
     TABLE_MARGIN,
+    TRIGGER_SEAT_STEP,
+    TRIGGER_SLIDE_LIMIT,
     ConstraintGrasp,
     ExplicitGrasp,
     Grasps,
     auto_grasps,
+    explicit_candidates,
     explicit_grasp,
     functional_axis,
     functional_frame,
@@ -185,16 +188,19 @@ def test_auto_grasps_are_valid_and_consistent(auto):
             slide = np.subtract(c.index_tip, obj.parts["handle_opening_center"])
             np.testing.assert_allclose(slide, report["slide"] * functional_axis(obj), atol=1e-12)
             assert abs(report["slide"]) < 0.03, (iid, report)
-        else:
-            dist = np.linalg.norm(np.subtract(c.index_tip, obj.parts["trigger_point"]))
-            assert dist == pytest.approx(hand.INDEX.radius, abs=1e-9), iid
+        else:  # the trigger's centre or its face further down (_trigger_targets)
+            assert -TRIGGER_SLIDE_LIMIT - 1e-9 <= report["slide"] <= 0.0, (iid, report)
+            along = np.subtract(c.index_tip, index_target(obj)) @ functional_axis(obj)
+            assert along == pytest.approx(report["slide"], abs=0.0015), (iid, report)
+            dist = float(mesh_distance(obj, c.index_tip))
+            assert dist == pytest.approx(hand.INDEX.radius, abs=TRIGGER_SEAT_STEP + 2e-4), iid
         # Explicit: the hand's kinematics put the index fingertip exactly on that target.
         rot = Rotation.from_quat(e.hand_quat, scalar_first=True).as_matrix()
         tip = rot @ hand.finger_points(np.array(e.joints))["tip"][1] + np.array(e.hand_pos)
         np.testing.assert_allclose(tip, c.index_tip, atol=1e-6)
         assert report["index_tip_error"] < 1e-6
         np.testing.assert_allclose(c.index_tip, report["index_target"])
-        if obj.category != "mug":
+        if obj.category != "mug" and report["slide"] == 0.0:
             np.testing.assert_allclose(c.index_tip, index_target(obj))
 
 
@@ -234,6 +240,68 @@ def test_auto_grasps_for_the_whole_default_dataset():
             assert sum(report["contacts"].values()) >= 2, (obj.instance_id, report)
             keys = ("table_clearance", "constraint_table_clearance", "approach_table_clearance")
             assert min(report[k] for k in keys) >= TABLE_MARGIN, (obj.instance_id, report)
+
+
+def mesh_distance(obj, points) -> np.ndarray:
+    from fcg.dataset_tools.grasps import _Surface
+
+    return _Surface(obj.mesh.vertices, obj.mesh.faces)(np.asarray(points, dtype=np.float64))
+
+
+def _box_surface(lo, hi):
+    import trimesh
+
+    from fcg.dataset_tools.grasps import _Surface
+
+    box = trimesh.creation.box(bounds=np.array([lo, hi], dtype=np.float64))
+    return _Surface(box.vertices, box.faces)
+
+
+def test_trigger_targets_slide_down_a_flat_face_until_it_ends():
+    """A box trigger whose face is the plane x = 1 cm, from z = -1 cm to +1 cm, pressed along -x."""
+    from fcg.dataset_tools.grasps import _trigger_targets
+
+    surface = _box_surface([-0.01, -0.01, -0.01], [0.01, 0.01, 0.01])
+    r, up, out = hand.INDEX.radius, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    slides, targets = _trigger_targets(np.array([0.01 + r, 0.0, 0.006]), up, out, surface)
+    np.testing.assert_allclose(slides, [0.0, -0.004, -0.008, -0.012])  # the slide limit, face to -1 cm
+    np.testing.assert_allclose(targets[:, 2], 0.006 + slides, atol=1e-12)
+    np.testing.assert_allclose(targets[:, 0], 0.01 + r, atol=TRIGGER_SEAT_STEP)  # one radius off the face
+    # Starting 4 mm above the face's end: 4 mm down still touches it (finger centre 2 mm beyond
+    # its edge, the pad on the edge); 6 mm beyond, the face is gone.
+    slides, _ = _trigger_targets(np.array([0.01 + r, 0.0, -0.004]), up, out, surface)
+    np.testing.assert_allclose(slides, [0.0, -0.004, -0.008])
+
+
+def test_trigger_targets_follow_a_slanted_face():
+    """A face slanted 10 deg (its bottom forward): the seats move forward tan(10 deg) per metre down."""
+    import trimesh
+
+    from fcg.dataset_tools.grasps import _Surface, _trigger_targets
+
+    box = trimesh.creation.box(extents=(0.02, 0.02, 0.06))
+    box.apply_transform(trimesh.transformations.rotation_matrix(np.radians(-10.0), [0.0, 1.0, 0.0]))
+    surface = _Surface(box.vertices, box.faces)
+    normal = np.array([np.cos(np.radians(10.0)), 0.0, np.sin(np.radians(10.0))])  # the face's outward normal
+    r, up = hand.INDEX.radius, np.array([0.0, 0.0, 1.0])
+    slides, targets = _trigger_targets((0.01 + r) * normal, up, normal, surface)
+    assert len(slides) == 4
+    np.testing.assert_allclose(surface(targets), r, atol=TRIGGER_SEAT_STEP)
+    forward = (targets[:, 0] - targets[0, 0]) / -slides.clip(max=-1e-9)
+    np.testing.assert_allclose(forward[1:], np.tan(np.radians(10.0)), atol=0.07)
+
+
+def test_drill_candidates_start_with_enclosing_grasps():
+    """The drill's grip section fits the hand: its first candidates put the palm on the grip's back
+    (roll within ENCLOSING_ROLL_DEG) with middle, ring+little and thumb in contact, the power
+    grasp the close-and-lift test holds (docs/dataset.md)."""
+    from fcg.dataset_tools.grasps import ENCLOSING_ROLL_DEG
+
+    for index in (0, 5, 9):
+        obj = generate("drill", index)
+        first = explicit_candidates(obj)[0][1]
+        assert abs(first["roll_deg"]) <= ENCLOSING_ROLL_DEG + 1e-9, (obj.instance_id, first)
+        assert all(first["contacts"].values()), (obj.instance_id, first)
 
 
 def test_first_contact_picks_the_first_touching_value():
@@ -384,3 +452,22 @@ def test_mug_target_hands_clear_the_table_with_the_real_robot(auto, tmp_path):
         assert r["hand_low"] == pytest.approx(r["hand_low_analytic"], abs=1e-4), (kind, r)
         assert r["ik_pos"] < 1e-3, (kind, r)
     assert result["explicit"]["mesh_palm"] >= 0.0 and result["explicit"]["mesh_digits"] > -0.003
+
+
+@pytest.mark.slow
+def test_default_drill_grasp_holds_functionally():
+    """Instance 0's bake grasp, tried in physics (eval's close-and-lift at the heavy mass): the
+    drill rises and the index stays on the trigger (grip.HoldResult.functional)."""
+    from fcg.config import Config
+    from fcg.dataset_tools.collision import batchable_hulls
+    from fcg.dataset_tools.decompose import decompose
+    from fcg.dataset_tools.grasps import checked_grasps
+
+    cfg = Config()
+    obj = generate("drill", 0, 0)
+    raw = decompose(obj.mesh, cfg.dataset.coacd)
+    hulls = batchable_hulls(
+        raw, cfg.dataset.collision.hulls_per_object, cfg.dataset.collision.vertices_per_hull
+    )
+    _, report = checked_grasps(obj, hulls, cfg)
+    assert report["hold"]["functional"], report

@@ -88,8 +88,14 @@ def build(rng: np.random.Generator) -> Built:
     p.record("battery_height", batt_h)
     slant = np.radians(p.uniform("grip_slant_deg", 6.0, 22.0))  # top forward of the bottom
     grip_top_x = p.uniform("grip_position", 0.3, 0.48) * body_len
-    half_depth = p.uniform("grip_half_depth", 0.019, 0.024)
-    half_width = min(p.uniform("grip_half_width", 0.015, 0.019), body_w / 2 - 0.004)
+    # The grip section the hand (fcg.robot.hand) can wrap with its palm on the grip's back and its
+    # index on the trigger: the fingers' bases lie 4.8 cm ahead of the palm centre, so the index
+    # (radius 8.5 mm) passes the grip's side only if the grip axis is at most 4.8 - 0.85 -
+    # half_width cm along the palm; there its coupled flexion reaches about 5 cm in front of the
+    # palm, which must cover the grip's depth, the trigger's protrusion and one finger radius
+    # (3.0-3.6 cm deep, 2.5-3.0 cm wide: a slim pistol grip).
+    half_depth = p.uniform("grip_half_depth", 0.015, 0.018)
+    half_width = min(p.uniform("grip_half_width", 0.0125, 0.015), body_w / 2 - 0.004)
     grip_taper = p.uniform("grip_taper", 0.88, 1.08)  # bottom section scale
     z_joint = z_axis - r_body  # body bottom line
     z_grip_bot = batt_h - 0.004
@@ -121,9 +127,11 @@ def build(rng: np.random.Generator) -> Built:
     front = unit([np.cos(slant), 0.0, -np.sin(slant)])  # grip front normal (perpendicular to g_axis)
     joint = np.array([grip_top_x, 0.0, z_joint])  # grip axis meets the body's bottom line
     t_h = p.uniform("trigger_height", 0.02, 0.032)
-    t_depth = p.uniform("trigger_depth", 0.01, 0.018)
+    t_depth = p.uniform("trigger_depth", 0.006, 0.010)  # protrusion: see the grip section above
     t_w = min(p.uniform("trigger_width", 0.010, 0.016), 2 * half_width - 0.004)
-    t_gap = p.uniform("trigger_gap", 0.003, 0.009)  # below the body
+    # below the body: the palm's top edge lies 1.4 cm above the index line, behind the grip; with
+    # the index on the trigger's lower half (grasps._trigger_targets) it stays clear of the body
+    t_gap = p.uniform("trigger_gap", 0.008, 0.016)
     t_round = min(0.0045, t_h / 4, t_depth / 3)
     face = half_depth * np.cos(slant)  # grip front face distance from the grip axis
     w_top = -t_gap / np.cos(slant)
