@@ -122,6 +122,30 @@ def test_drill_layout(dataset):
         assert np.ptp(bottom[:, 1]) == pytest.approx(hi[1] - lo[1], abs=0.004), obj.instance_id
 
 
+def _chord(obj: GeneratedObject, centre, direction, half: float = 0.06, step: float = 0.0005) -> float:
+    """Length of the solid along the line through ``centre`` (inside) in ``direction``."""
+    ts = np.arange(-half, half, step)
+    inside = sdf(obj, np.asarray(centre) + ts[:, None] * np.asarray(direction)) < 0
+    return float(inside.sum() * step)
+
+
+def test_drill_grip_is_a_section_the_hand_can_wrap(dataset):
+    """docs/dataset-generators.md: 3.0-3.6 cm deep, 2.5-3.0 cm wide (taper 0.88-1.08 half-way:
+    0.94-1.04), measured on the mesh across the grip centre; the index passes the grip's side and
+    reaches round its front only for such a section."""
+    for obj in dataset["drill"]:
+        centre, front = obj.parts["grip_center"], -np.asarray(obj.parts["trigger_press_dir"])
+        depth, width = _chord(obj, centre, front), _chord(obj, centre, [0.0, 1.0, 0.0])
+        assert 0.030 * 0.94 - 0.002 <= depth <= 0.036 * 1.04 + 0.002, (obj.instance_id, depth)
+        assert 0.025 * 0.94 - 0.002 <= width <= 0.030 * 1.04 + 0.002, (obj.instance_id, width)
+        # the trigger protrudes 6-10 mm beyond the grip's front face (perpendicular to the grip axis)
+        tp = np.asarray(obj.parts["trigger_point"])
+        axis = np.asarray(obj.parts["grip_axis"])
+        offset = tp - np.asarray(centre)
+        ahead = offset - (offset @ axis) * axis
+        assert np.linalg.norm(ahead) - depth / 2 <= 0.010 + 0.004, (obj.instance_id, np.linalg.norm(ahead))
+
+
 def test_spray_bottle_nozzle_points_forward(dataset):
     for obj in dataset["spray_bottle"]:
         hi = obj.mesh.bounds[1]
