@@ -457,7 +457,7 @@ def test_mug_target_hands_clear_the_table_with_the_real_robot(auto, tmp_path):
 @pytest.mark.slow
 def test_default_drill_grasp_holds_functionally():
     """Instance 0's bake grasp, tried in physics (eval's close-and-lift at the heavy mass): the
-    drill rises and the index stays on the trigger (grip.HoldResult.functional)."""
+    drill rises and the index stays on the trigger (grip.HoldResult.holds, eval's criterion)."""
     from fcg.config import Config
     from fcg.dataset_tools.collision import batchable_hulls
     from fcg.dataset_tools.decompose import decompose
@@ -470,4 +470,4 @@ def test_default_drill_grasp_holds_functionally():
         raw, cfg.dataset.collision.hulls_per_object, cfg.dataset.collision.vertices_per_hull
     )
     _, report = checked_grasps(obj, hulls, cfg)
-    assert report["hold"]["functional"], report
+    assert report["hold"]["holds"], report
