@@ -499,6 +499,79 @@ def _open_thumb_clearance(surface: _Surface, frames: np.ndarray, pos: np.ndarray
     return clear.min(axis=1)
 
 
+START_GRID = (7, 5)  # thumb oppositions x flexions tried for the start hand (start_approach)
+START_CLEARANCE = 0.004  # m: the start hand this far from the object (it drops 2 mm onto the table)
+
+
+@dataclass(frozen=True)
+class StartApproach:
+    """How the stage-1 start backs away from a grasp (object frame; :func:`start_approach`)."""
+
+    back: np.ndarray  # [3] unit direction from the grasp pose to the start hand pose
+    joints: np.ndarray  # [5] the start hand's actuated joints
+    thumb_clearance: float  # m, the thumb's smallest clearance along the straight approach
+    start_clearance: float  # m, the whole hand's smallest clearance at the start pose
+
+
+def _start_thumb(surface, frame, path, target_opposition: float) -> tuple[np.ndarray, float]:
+    """The open hand when its thumb is clear along ``path`` [B, 3] (from the grasp to the start:
+    ``CONTACT_TOLERANCE`` on the way, ``START_CLEARANCE`` at the start); else the open fingers
+    with the clear (opposition, flexion) of a ``START_GRID`` closest to ``target_opposition`` with
+    the least flexion; if none is clear, the largest clearance. Returns the joints and the
+    thumb's smallest clearance along the path."""
+    lim = hand.ACTUATED_RANGE
+    opp, flex = np.meshgrid(np.linspace(lim[0, 0], lim[0, 1], START_GRID[0]),
+                            np.linspace(lim[1, 0], lim[1, 1], START_GRID[1]), indexing="ij")  # fmt: skip
+    joints = np.repeat(open_hand_joints()[None], opp.size, axis=0)
+    joints[:, 0], joints[:, 1] = opp.ravel(), flex.ravel()
+    along = _capsule_clearance(surface, frame, path[:, None], joints[None], [0])[..., 0]  # [B, C]
+    clear = along.min(axis=0)
+    ok = (clear >= CONTACT_TOLERANCE) & (along[-1] >= START_CLEARANCE)
+    if ok[0]:  # candidate 0 is the open hand
+        return joints[0], float(clear[0])
+    cost = np.abs(joints[:, 0] - target_opposition) + (joints[:, 1] - lim[1, 0])
+    best = int(np.argmin(np.where(ok, cost, np.inf))) if ok.any() else int(np.argmax(clear))
+    return joints[best], float(clear[best])
+
+
+def start_approach(
+    hulls: np.ndarray,
+    hand_pos,
+    hand_quat,
+    target_opposition: float = 0.0,
+    distance: float = APPROACH_DISTANCE,
+) -> StartApproach:
+    """The stage-1 start of a grasp pose (object frame ``hand_pos``, ``hand_quat``; the object
+    upright, its z axis up): the hand ``distance`` behind the grasp, clear of the collision
+    ``hulls`` [K, V, 3].
+
+    SPEC.md's stage 1 puts the object 5 cm from the inner side of the open hand: the hand backs
+    away along its palm normal. Two things can put that start inside the object, measured on the
+    enclosing drill grasps: the open thumb points up the grip into the drill's body, and on a
+    slanted grip the palm normal points down, so backing away raises the palm's top edge into the
+    body above it. So: back along the palm normal, else along its horizontal part (the hand keeps
+    its height), whichever first keeps the whole hand ``START_CLEARANCE`` clear at the start and
+    the thumb (:func:`_start_thumb`, open or pre-shaped) clear along the straight way in; if
+    neither does, the one with the larger start clearance."""
+    surface = _HullSurface(hulls)
+    frame = Rotation.from_quat(np.asarray(hand_quat, dtype=np.float64), scalar_first=True).as_matrix()
+    pos = np.asarray(hand_pos, dtype=np.float64)
+    normal_back = -frame[:, 2]
+    flat = normal_back * np.array([1.0, 1.0, 0.0])
+    backs = [normal_back] + ([flat / np.linalg.norm(flat)] if np.linalg.norm(flat) > 0.3 else [])
+    options = []
+    for back in backs:
+        path = pos[None] + np.linspace(0.0, distance, APPROACH_SAMPLES)[:, None] * back  # [B, 3]
+        joints, thumb = _start_thumb(surface, frame, path, target_opposition)
+        start = min(float(_palm_gap(surface, frame, path[-1])),
+                    float(_capsule_clearance(surface, frame, path[-1], joints, range(5)).min()))  # fmt: skip
+        option = StartApproach(back, joints, thumb, start)
+        if thumb >= CONTACT_TOLERANCE and start >= START_CLEARANCE:
+            return option
+        options.append(option)
+    return max(options, key=lambda o: o.start_clearance)
+
+
 def _slides(obj: GeneratedObject, surface: _Surface) -> tuple[np.ndarray, np.ndarray]:
     """Offsets of the index target along :func:`functional_axis` that keep its function, and the
     targets ``[S, 3]`` there.
@@ -783,6 +856,8 @@ __all__ = [
     "parse_grasps",
     "quat_from_frame",
     "save_grasps",
+    "StartApproach",
+    "start_approach",
 ]
 
 

@@ -15,8 +15,9 @@ to the joint ranges) turns it into arm targets, ``env.substeps`` physics steps f
   of where it was at the pre-grasp, object frame). The object weighs the heavy end of its
   category's mass distribution.
 - :func:`reach_test` runs the reference controller (``fcg.env.scripted.approach_goal``, the logic
-  of ``grasp_approach_action``) from the stage-1 start (the open hand ``NEAR_OFFSET`` behind the
-  target along the palm normal) until the r_T condition holds; reached iff it holds within
+  of ``grasp_approach_action``) from the stage-1 start, the env's
+  (``fcg.dataset_tools.grasps.start_approach``: the open or thumb-pre-shaped hand ``NEAR_OFFSET``
+  behind the target along the palm normal or its horizontal part) until the r_T condition holds; reached iff it holds within
   ``env.episode_steps`` with the object moved less than ``REACH_PUSH_LIMIT``.
 
 Besides eval's verdict the hold test reports how far the hand slipped against the target in the
@@ -95,7 +96,8 @@ class GripScene:
         self.d = mujoco.MjData(self.m)
         self._scratch = mujoco.MjData(self.m)
         self.chain = arm_chain(self.m)
-        self.vertices = np.asarray(hulls, float).reshape(-1, 3)
+        self.hulls = np.asarray(hulls, float)
+        self.vertices = self.hulls.reshape(-1, 3)
         free = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
         self.obj_qpos = int(self.m.jnt_qposadr[free])
         self.obj_body = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, "object")
@@ -108,12 +110,12 @@ class GripScene:
     # ------------------------------------------------------------ state
 
     def place(
-        self, target_pos, target_quat, offset: float, joints, target_joints=None
+        self, target_pos, target_quat, offset: float, joints, target_joints=None, back=None
     ) -> tuple[float, float]:
         """Object upright at the nominal start, the hand ``offset`` behind the target grasp
         (object frame ``target_pos``, ``target_quat``; joints ``target_joints``, default
-        ``joints``) along its palm normal, fingers at ``joints`` (5 actuated), everything at rest.
-        Returns the IK residual (m, rad)."""
+        ``joints``) along ``back`` (object frame; default minus its palm normal), fingers at
+        ``joints`` (5 actuated), everything at rest. Returns the IK residual (m, rad)."""
         from fcg.env.env import DROP_CLEARANCE
         from fcg.env.starts import nominal_starts
         from fcg.robot.model import NEUTRAL_ARM_Q
@@ -122,6 +124,7 @@ class GripScene:
         start = nominal_starts(
             self.m, self.chain, np.asarray(NEUTRAL_ARM_Q), np.asarray(r.base_pos), r.table_height,
             DROP_CLEARANCE, [self.vertices], [(np.asarray(target_pos), np.asarray(target_quat))], offset,
+            None if back is None else [np.asarray(back, float)],
         )  # fmt: skip
         d = self.d
         mujoco.mj_resetData(self.m, d)
@@ -258,13 +261,17 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
 
 def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
     """The reference controller from the stage-1 start to the target grasp (module docstring)."""
+    from fcg.dataset_tools.grasps import start_approach
     from fcg.env.env import NEAR_OFFSET
     from fcg.env.scripted import approach_goal
 
     r, dt = scene.cfg.reward, scene.cfg.env.control_dt
     joints = np.asarray(joints, float)
-    open_fingers = scene.hand_range[:, 0].copy()
-    scene.place(hand_pos, hand_quat, NEAR_OFFSET, open_fingers, joints)
+    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), NEAR_OFFSET)
+    open_fingers = np.clip(
+        start.joints, scene.hand_range[:, 0], scene.hand_range[:, 1]
+    )  # the env's start hand
+    scene.place(hand_pos, hand_quat, NEAR_OFFSET, open_fingers, joints, start.back)
     start_obj = scene.object_pose()[0]
     fingers = open_fingers
     push, best = 0.0, (np.inf, np.inf, np.inf)
@@ -273,7 +280,8 @@ def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
         o_pos, o_quat = scene.object_pose()
         grasp_pos = o_pos + quat_rotate(o_quat, scene.target_pos)
         grasp_quat = quat_mul(o_quat, scene.target_quat)
-        goal, at_grasp = approach_goal(pos, quat, grasp_pos, grasp_quat, r.threshold_rotation)
+        back = quat_rotate(o_quat, start.back)
+        goal, at_grasp = approach_goal(pos, quat, grasp_pos, grasp_quat, r.threshold_rotation, back)
         finger_goal = joints if bool(at_grasp) else open_fingers
         # grasp_approach_action's finger channel (gain 0.5), integrated as the env does
         step_f = np.clip(0.5 * (finger_goal - fingers) / (r.v_finger * dt), -1.0, 1.0) * r.v_finger * dt

@@ -471,3 +471,35 @@ def test_default_drill_grasp_holds_functionally():
     )
     _, report = checked_grasps(obj, hulls, cfg)
     assert report["hold"]["holds"], report
+
+
+def _cube(centre, half):
+    return np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half + centre
+
+
+def test_start_approach_keeps_the_open_hand_when_it_is_clear():
+    from fcg.dataset_tools.grasps import start_approach
+
+    far = _cube([0.0, 0.0, 0.3], 0.02)[None]  # 30 cm beyond the palm: nothing near the start
+    a = start_approach(far, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], target_opposition=1.0, distance=0.05)
+    np.testing.assert_array_equal(a.joints, hand.ACTUATED_RANGE[:, 0])
+    np.testing.assert_allclose(a.back, [0.0, 0.0, -1.0])  # minus the palm normal
+    assert a.thumb_clearance > 0.1 and a.start_clearance > 0.1
+
+
+def test_start_approach_pre_shapes_a_thumb_that_would_start_inside_the_object():
+    """A block where the open thumb lies at the start (hand frame = object frame, start 5 cm behind
+    along -z): the open thumb points 70 deg from x towards -y, its middle at about (-0.023,
+    -0.077, -0.01) in the hand; opposed (swung to the palm side) it is 4+ cm away from there."""
+    from fcg.dataset_tools.grasps import CONTACT_TOLERANCE, START_CLEARANCE, start_approach
+
+    block = _cube([-0.023, -0.077, -0.06], 0.006)[None]
+    a = start_approach(block, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], target_opposition=1.5, distance=0.05)
+    assert a.joints[0] > 0.5, a  # opposed
+    np.testing.assert_array_equal(a.joints[2:], hand.ACTUATED_RANGE[2:, 0])  # the fingers stay open
+    assert a.thumb_clearance >= CONTACT_TOLERANCE and a.start_clearance >= START_CLEARANCE, a
+    # the open hand there really starts inside the block
+    from fcg.dataset_tools.grasps import _capsule_clearance, _HullSurface
+
+    start = np.array([0.0, 0.0, -0.05])
+    assert _capsule_clearance(_HullSurface(block), np.eye(3), start, hand.ACTUATED_RANGE[:, 0], [0])[0] < 0

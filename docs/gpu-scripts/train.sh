@@ -1,7 +1,7 @@
 # GPU call: train (or resume) one run for MINUTES, then evaluate it if EVAL=1 (EVAL_ARGS, EVAL_TIMEOUT
 # seconds, default 240; docs/results.md).
 # Usage on the device, from the repo root, carry [".whl", ".data", ".gpu-runs"]:
-#   bash docs/gpu-scripts/train.sh PRESET NAME MINUTES [--set k=v ...]
+#   bash docs/gpu-scripts/train.sh PRESET NAME MINUTES [--set k=v ...]   (MINUTES 0: evaluate only)
 # The run folder travels as one archive, .gpu-runs/<NAME>.tgz (the device returns at most 8 files
 # and no deeply nested folders, so a plain run folder would come back without its checkpoints):
 # it is unpacked into /tmp/runs, trained, and packed again into $OUT/<NAME>.tgz (copy it back into
@@ -13,7 +13,9 @@ PRESET=$1 NAME=$2 MINUTES=$3; shift 3
 R=$PWD; rm -rf /tmp/runs; mkdir -p /tmp/runs /tmp/fcgh
 [ -f $R/.gpu-runs/$NAME.tgz ] && tar -xzf $R/.gpu-runs/$NAME.tgz -C /tmp/runs
 cd /tmp; nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-if [ -n "$(ls /tmp/runs)" ]; then   # the unpacked archive holds exactly this run
+if [ "$MINUTES" = 0 ]; then          # evaluate only (EVAL=1): the archive's run as it is
+  [ -n "$(ls /tmp/runs)" ] || { echo "no .gpu-runs/$NAME.tgz to evaluate"; exit 1; }
+elif [ -n "$(ls /tmp/runs)" ]; then   # the unpacked archive holds exactly this run
   python3 -m fcg train --resume $NAME --root /tmp/runs --time-limit $MINUTES 2>&1 | grep -v -i warp | tail -20
 else
   python3 -m fcg train --preset $PRESET --name $NAME --root /tmp/runs --time-limit $MINUTES \

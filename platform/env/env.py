@@ -294,12 +294,17 @@ class Env:
         chain = self.chain
         tip = S.index_tip_in_hand(m, chain, int(self.tip_sites[FINGERS.index("index")]))
         hand_targets = [self._start_hand_target(inst, tip) for inst in self.instances]
+        self.start_approaches = self._start_approaches(hand_targets)
+        self.start_back = jnp.asarray(np.stack([a.back for a in self.start_approaches]), jnp.float32)
+        self.start_fingers = jnp.asarray(np.stack([a.joints for a in self.start_approaches]), jnp.float32)
         nominal = S.nominal_starts(
             m, chain, self.neutral_arm, self.base_pos, self.table_height, DROP_CLEARANCE,
             [np.asarray(v) for v in self.vertices], hand_targets, NEAR_OFFSET,
+            [a.back for a in self.start_approaches],
         )  # fmt: skip
         self.nominal = nominal
         self.nominal_arm = jnp.asarray(nominal.arm_q)
+
         self.nominal_obj_pos = jnp.asarray(nominal.obj_pos)
         self.nominal_obj_quat = jnp.asarray(nominal.obj_quat)
         self.nominal_approach = jnp.asarray(nominal.approach)
@@ -309,6 +314,22 @@ class Env:
                 m, chain, self.neutral_arm, self.table_height, init.hand_height, ARM_SPREAD, ARM_BANK_SIZE
             )
         )
+
+    def _start_approaches(self, hand_targets) -> list:
+        """Per instance, how the near/far starts back away from the grasp and with which hand
+        (``fcg.dataset_tools.grasps.start_approach``: along the palm normal or its horizontal
+        part, the open hand or a pre-shaped thumb, whichever starts clear of the object)."""
+        import dataclasses
+
+        from fcg.dataset_tools.grasps import start_approach
+
+        out = []
+        for inst, (pos, quat) in zip(self.instances, hand_targets, strict=True):
+            opposition = 0.0 if inst.grasp_explicit is None else float(inst.grasp_explicit[7])
+            a = start_approach(inst.hulls, pos, quat, opposition, NEAR_OFFSET)
+            joints = np.clip(a.joints, self.hand_ctrl_range[:, 0], self.hand_ctrl_range[:, 1])
+            out.append(dataclasses.replace(a, joints=joints))
+        return out
 
     @staticmethod
     def _start_hand_target(inst: Instance, tip_in_hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -549,14 +570,16 @@ class Env:
         placement = self.stage_placement[stage]
         d0 = self._data0
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
-        qpos = qpos.at[self.hand_qpos].set(jnp.asarray(self.hand_ctrl_range[:, 0]))
+        # near/far: the instance's start hand (open, or a pre-shaped thumb); full: the open hand
+        fingers = jnp.where(placement == 2, jnp.asarray(self.hand_ctrl_range[:, 0]), self.start_fingers[inst])
+        qpos = qpos.at[self.hand_qpos].set(fingers)
         arm_q = self._sample_arm(k_arm, inst, placement)
         qpos = qpos.at[self.arm_qpos].set(arm_q)
         obj_pos, obj_quat, side = self._sample_object_pose(k_obj, inst, placement)
         qpos = qpos.at[self.object_qpos : self.object_qpos + 3].set(obj_pos)
         qpos = qpos.at[self.object_qpos + 3 : self.object_qpos + 7].set(obj_quat)
         ctrl = jnp.zeros(self.mj_model.nu).at[self.arm_act].set(arm_q)
-        ctrl = ctrl.at[self.hand_act].set(jnp.asarray(self.hand_ctrl_range[:, 0]))
+        ctrl = ctrl.at[self.hand_act].set(fingers)
         # kinematics only: the next mjx.step runs the full forward pass (collisions) itself
         d = mjx.com_pos(model, mjx.kinematics(model, d0.replace(qpos=qpos, ctrl=ctrl)))
         info = {

@@ -61,12 +61,14 @@ CORRIDOR = 0.01  # m: off the approach line by less than this (and turned right)
 AT_GRASP = 0.006  # m: this close to the grasp position the fingers close to the target joints
 
 
-def approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, rot_tol: float):
+def approach_goal(hand_pos, hand_quat, grasp_pos, grasp_quat, rot_tol: float, back=None):
     """``(goal position, at_grasp)`` of the approach: the hand first lines up ``APPROACH_DISTANCE``
-    behind the grasp along the palm normal (hand +z, docs/robot.md) with the grasp's orientation,
-    then moves in along that line; ``at_grasp`` once within ``AT_GRASP`` of the grasp position.
-    A straight line from anywhere would sweep the fingers through the object."""
-    back = quat_rotate(grasp_quat, jnp.array([0.0, 0.0, -1.0]))
+    behind the grasp along ``back`` (world unit vector; default minus the palm normal, hand +z,
+    docs/robot.md; the env's per-instance start direction, ``Env.start_back``) with the grasp's
+    orientation, then moves in along that line; ``at_grasp`` once within ``AT_GRASP`` of the grasp
+    position. A straight line from anywhere would sweep the fingers through the object."""
+    if back is None:
+        back = quat_rotate(grasp_quat, jnp.array([0.0, 0.0, -1.0]))
     rel = hand_pos - grasp_pos
     along = jnp.sum(rel * back, axis=-1, keepdims=True)
     off_line = jnp.linalg.norm(rel - along * back, axis=-1, keepdims=True)
@@ -82,15 +84,16 @@ LIFT_STEP = 0.05  # m: while holding, the hand's goal is this far above where it
 
 
 def _hand_and_grasp(env, state):
-    """Hand pose, each env's explicit target grasp ``[num_envs, 12]`` and that grasp's pose in the
-    world (it moves with the object)."""
+    """Hand pose, each env's explicit target grasp ``[num_envs, 12]``, that grasp's pose in the
+    world (it moves with the object) and the world direction its start backs away along."""
     d = state.data
     grasps = jnp.asarray(np.stack([i.grasp_explicit for i in env.instances]))[state.info["instance_id"]]
     hand_pos = d.site_xpos[:, env.hand_site]
     hand_quat = quat_mul(d.xquat[:, env.hand_body], jnp.asarray(env.mj_model.site_quat[env.hand_site]))
     obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
     grasp_pos, grasp_quat = pose_from_frame(obj_pos, obj_quat, grasps[:, :3], grasps[:, 3:7])
-    return hand_pos, hand_quat, grasps, grasp_pos, grasp_quat
+    back = quat_rotate(obj_quat, env.start_back[state.info["instance_id"]])  # the start's way in, world
+    return hand_pos, hand_quat, grasps, grasp_pos, grasp_quat, back
 
 
 def _action(env, state, hand_pos, hand_quat, goal_pos, goal_quat, finger_goal, gain):
@@ -116,12 +119,12 @@ def grasp_approach_action(env, state, gain: float = 0.5):
 
     ``env`` is a :class:`fcg.env.env.Env`, ``state`` its batched state; returns ``[num_envs, 11]``.
     """
-    hand_pos, hand_quat, grasps, grasp_pos, grasp_quat = _hand_and_grasp(env, state)
+    hand_pos, hand_quat, grasps, grasp_pos, grasp_quat, back = _hand_and_grasp(env, state)
     goal, at_grasp = approach_goal(
-        hand_pos, hand_quat, grasp_pos, grasp_quat, env.cfg.reward.threshold_rotation
+        hand_pos, hand_quat, grasp_pos, grasp_quat, env.cfg.reward.threshold_rotation, back
     )
-    open_fingers = jnp.asarray(env.hand_ctrl_range[:, 0])
-    finger_goal = jnp.where(at_grasp[:, None], grasps[:, 7:12], open_fingers)
+    start_fingers = env.start_fingers[state.info["instance_id"]]  # the open (or pre-shaped) hand
+    finger_goal = jnp.where(at_grasp[:, None], grasps[:, 7:12], start_fingers)
     return _action(env, state, hand_pos, hand_quat, goal, grasp_quat, finger_goal, gain)
 
 
@@ -135,14 +138,15 @@ def grasp_lift_action(env, state, gain: float = 0.5):
     grasp (contact pushes it a few mm); further off, it opens and approaches again.
     Returns ``[num_envs, 11]``.
     """
-    hand_pos, hand_quat, grasps, grasp_pos, grasp_quat = _hand_and_grasp(env, state)
+    hand_pos, hand_quat, grasps, grasp_pos, grasp_quat, back = _hand_and_grasp(env, state)
     goal, at_grasp = approach_goal(
-        hand_pos, hand_quat, grasp_pos, grasp_quat, env.cfg.reward.threshold_rotation
+        hand_pos, hand_quat, grasp_pos, grasp_quat, env.cfg.reward.threshold_rotation, back
     )
     fingers = state.info["finger_target"]
     lo, hi = (jnp.asarray(env.hand_ctrl_range[:, k]) for k in (0, 1))
+    start = env.start_fingers[state.info["instance_id"]]  # the open (or pre-shaped) hand
     mask = jnp.asarray(CLOSING_FINGERS)
-    flexing = jnp.where(mask, fingers > lo + 0.05 * (hi - lo), False).any(axis=-1)
+    flexing = jnp.where(mask, fingers > start + 0.05 * (hi - lo), False).any(axis=-1)
     near = jnp.linalg.norm(hand_pos - grasp_pos, axis=-1) < HOLD_RADIUS
     engaged = at_grasp | (near & flexing)
     shaped = jnp.all(jnp.where(mask, fingers >= grasps[:, 7:12] - 1e-3, True), axis=-1)
@@ -151,5 +155,5 @@ def grasp_lift_action(env, state, gain: float = 0.5):
     up = jnp.array([0.0, 0.0, LIFT_STEP])
     goal = jnp.where(lifting[:, None], hand_pos + up, jnp.where(engaged[:, None], grasp_pos, goal))
     closing = jnp.where(mask, hi, grasps[:, 7:12])
-    finger_goal = jnp.where(engaged[:, None], jnp.where(shaped[:, None], closing, grasps[:, 7:12]), lo)
+    finger_goal = jnp.where(engaged[:, None], jnp.where(shaped[:, None], closing, grasps[:, 7:12]), start)
     return _action(env, state, hand_pos, hand_quat, goal, grasp_quat, finger_goal, gain)

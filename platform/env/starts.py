@@ -201,6 +201,7 @@ def nominal_starts(
     vertices: list[np.ndarray],
     hand_targets: list[tuple[np.ndarray, np.ndarray]],
     offset: float,
+    backs: list[np.ndarray] | None = None,
 ) -> NominalStarts:
     """Nominal starts for every instance.
 
@@ -209,7 +210,8 @@ def nominal_starts(
     (lowest vertex ``clearance`` above it), yawed so its x axis points away from the base through
     the neutral hand, placed so that the target hand position lies horizontally under/over the
     neutral hand; the arm then solves the hand to the target orientation, ``offset`` metres behind
-    the target along the target's palm normal (hand z).
+    the target along ``backs[i]`` (object frame unit vectors; default minus the target's palm
+    normal, hand z).
     """
     d = mujoco.MjData(m)
     d.qpos[:] = m.qpos0
@@ -221,15 +223,17 @@ def nominal_starts(
     yaw = np.arctan2(radial[1], radial[0])
     obj_quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
     out = {k: [] for k in ("arm_q", "obj_pos", "approach", "residual_pos", "residual_rot")}
-    for verts, (g_pos, g_quat) in zip(vertices, hand_targets, strict=True):
+    if backs is None:
+        backs = [quat_rotate(np.asarray(q, float), np.array([0.0, 0.0, -1.0])) for _, q in hand_targets]
+    for verts, (g_pos, g_quat), back in zip(vertices, hand_targets, backs, strict=True):
         z = table_height - float(np.min(verts[:, 2])) + clearance
         g_world = quat_rotate(obj_quat, np.asarray(g_pos, float))
         obj_pos = np.array([neutral_pos[0] - g_world[0], neutral_pos[1] - g_world[1], z])
         target_quat = quat_mul(obj_quat, np.asarray(g_quat, float))
-        palm_normal = quat_rotate(target_quat, np.array([0.0, 0.0, 1.0]))
-        target_pos = obj_pos + g_world - offset * palm_normal
+        forward = -quat_rotate(obj_quat, np.asarray(back, float))  # the way in, world
+        target_pos = obj_pos + g_world - offset * forward
         q, e_pos, e_rot = solve_arm_ik(m, chain, neutral_arm, target_pos, target_quat)
-        horizontal = palm_normal[:2]
+        horizontal = forward[:2]
         approach = horizontal / np.linalg.norm(horizontal) if np.linalg.norm(horizontal) > 0.3 else radial
         for key, value in zip(out, (q, obj_pos, approach, e_pos, e_rot), strict=True):
             out[key].append(value)
