@@ -22,8 +22,11 @@ else
     --set dataset.root=$R/.data/paper --set logging.checkpoint_every_min=2 --set logging.keep_checkpoints=1 "$@" \
     2>&1 | grep -v -i warp | tail -20
 fi
-if [ "${EVAL:-0}" = 1 ]; then timeout ${EVAL_TIMEOUT:-240} python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30; fi
 RUN=$(ls -d /tmp/runs/*/ | head -1); RUN=${RUN%/}
-tar -czf $OUT/$NAME.tgz -C /tmp/runs $(basename $RUN) && cp $RUN/metrics.jsonl $RUN/meta.json $OUT/
-[ -d $RUN/eval ] && cp $RUN/eval/results.json $RUN/eval/results.md $OUT/ 2>/dev/null
+pack() { tar -czf $OUT/$NAME.tgz.part -C /tmp/runs $(basename $RUN) && mv $OUT/$NAME.tgz.part $OUT/$NAME.tgz; }
+pack && cp $RUN/metrics.jsonl $RUN/meta.json $OUT/   # first: a call cut short during eval keeps its training
+if [ "${EVAL:-0}" = 1 ]; then
+  timeout ${EVAL_TIMEOUT:-240} python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30
+  pack; [ -d $RUN/eval ] && cp $RUN/eval/results.json $RUN/eval/results.md $OUT/ 2>/dev/null
+fi
 ls -la $OUT; true
