@@ -325,20 +325,22 @@ MAX_GRIP_TRIALS = 24  # candidates the close-and-lift test tries per instance (b
 
 
 def _score(report: GripReport, config: Config) -> tuple:
-    """Ranking of tried grasps: both tests passed, then held, then reached, then risen, then the
-    smaller index displacement (:class:`HoldResult`)."""
+    """Ranking of tried grasps: both tests passed, then reached (a target the policy cannot reach
+    keeps its instance at 0 % in stage 1, and the curriculum waits for every instance), then
+    held, then risen, then the smaller index displacement (:class:`HoldResult`)."""
     h = report.hold
     risen = bool(h.lifted >= config.eval.lift_fraction * config.eval.lift_height)
     shift = -h.index_error if np.isfinite(h.index_error) else -np.inf
-    return (report.ok, h.holds, report.reach.reached, risen, shift)
+    return (report.ok, report.reach.reached, h.holds, risen, shift)
 
 
 def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config: Config | None = None,
                  max_trials: int = MAX_GRIP_TRIALS) -> tuple[int, dict]:  # fmt: skip
     """Index of the first of ``candidates`` (ExplicitGrasp-like, best-ranked first) that holds
     (:func:`hold_test`) and is reached (:func:`reach_test`), trying at most ``max_trials``; if
-    none holds, the best-ranked (:func:`_score`) tried one that is reached (else the best-ranked). Returns ``(index, report)`` with the report's
-    ``ok``, ``hold``, ``reach``, ``tried`` and ``held`` (how many of the tried held)."""
+    none does, the best by :func:`_score` (a reached one first: the reach test runs on the tried
+    ones that did not hold, best first, until one is reached). Returns ``(index, report)`` with
+    the report's ``ok``, ``hold``, ``reach``, ``tried`` and ``held`` (how many of the tried held)."""
     config = Config() if config is None else config
     mass = heavy_mass(category, config)
     scene = GripScene(hulls, mass, config)
@@ -350,15 +352,14 @@ def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config:
         results[i] = GripReport(hold, reach)
         if results[i].ok:
             break
-    ranked = sorted(results, key=lambda i: _score(results[i], config), reverse=True)
-    best = ranked[0]
-    if not results[best].hold.holds:  # none held: keep the best-ranked one the approach reaches
-        for i in ranked:
-            g = candidates[i]
-            results[i] = GripReport(results[i].hold, reach_test(scene, g.hand_pos, g.hand_quat, g.joints))
-            if results[i].reach.reached:
-                best = i
-                break
+    if not any(r.ok for r in results.values()):  # the held ones' reach is known; try the others'
+        for i in sorted(results, key=lambda i: _score(results[i], config), reverse=True):
+            if not results[i].hold.holds:
+                g = candidates[i]
+                results[i] = GripReport(results[i].hold, reach_test(scene, g.hand_pos, g.hand_quat, g.joints))
+                if results[i].reach.reached:
+                    break
+    best = max(results, key=lambda i: _score(results[i], config))
     return best, {**results[best].to_dict(), "tried": len(results),
                   "held": sum(r.hold.holds for r in results.values())}  # fmt: skip
 

@@ -108,13 +108,15 @@ def test_object_frame_errors_follow_the_object(scene):
     assert quat_mul(o_quat, quat_conj(o_quat))[0] == pytest.approx(1.0)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="measured: instance 0 of no category holds yet (docs/dataset.md)",
+_NOT_YET = pytest.mark.xfail(
+    strict=True, raises=AssertionError, reason="measured: instance 0 does not pass yet (docs/dataset.md)"
 )
-@pytest.mark.parametrize("category", ["drill", "spray_bottle", "mug"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "category", ["drill", pytest.param("spray_bottle", marks=_NOT_YET), pytest.param("mug", marks=_NOT_YET)]
+)
 def test_default_generator_grasp_holds_and_is_reached(category):
     from fcg.dataset_tools.collision import batchable_hulls
     from fcg.dataset_tools.decompose import decompose
@@ -140,7 +142,7 @@ def test_hull_surface_is_the_signed_distance_to_the_union():
     np.testing.assert_allclose(surface(points), [-0.5, 0.5, -0.5, 1.0, 1.5], atol=1e-9)
 
 
-def test_score_prefers_held_then_reached_then_risen_then_the_smaller_index_shift():
+def test_score_prefers_reached_then_held_then_risen_then_the_smaller_index_shift():
     cfg = Config()
 
     def rep(holds, reached, lifted, index_error):
@@ -148,9 +150,9 @@ def test_score_prefers_held_then_reached_then_risen_then_the_smaller_index_shift
         return grip.GripReport(hold, grip.ReachResult(reached, 10, 0.0, 0.0, 0.0, 0.0))
 
     ranked = sorted([rep(False, True, 0.0, 0.01), rep(False, False, 0.1, 0.05), rep(True, False, 0.1, 0.01),
-                     rep(False, True, 0.0, 0.001), rep(False, True, 0.1, 0.05)],
+                     rep(False, True, 0.0, 0.001), rep(False, True, 0.1, 0.05), rep(True, True, 0.1, 0.01)],
                     key=lambda r: grip._score(r, cfg), reverse=True)  # fmt: skip
     assert [(r.hold.holds, r.reach.reached, r.hold.lifted, r.hold.index_error) for r in ranked] == [
-        (True, False, 0.1, 0.01), (False, True, 0.1, 0.05), (False, True, 0.0, 0.001), (False, True, 0.0, 0.01),
-        (False, False, 0.1, 0.05)
+        (True, True, 0.1, 0.01), (False, True, 0.1, 0.05), (False, True, 0.0, 0.001), (False, True, 0.0, 0.01),
+        (True, False, 0.1, 0.01), (False, False, 0.1, 0.05)
     ]  # fmt: skip
