@@ -3,6 +3,9 @@ baked dataset (a drill, a mug, a spray bottle; conftest's ``smoke_dataset``), an
 mode's contract. Each module fixture compiles one env's reset and step once (minutes on the
 loaded 2-core CPU): all slow."""
 
+import json
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -25,6 +28,14 @@ def _compiled(config, mode="train", **overrides):
         setattr(getattr(cfg, section), key, value)
     env = make_env(cfg, NUM_ENVS, mode=mode)
     return env, jax.jit(env.reset), jax.jit(env.step)
+
+
+def _grip_ok(env) -> np.ndarray:
+    """Per instance of the env: did its grasp pass the bake's grip check (meta.json ``grip.ok``:
+    held by eval's close-and-lift and reached, in CPU MuJoCo)?"""
+    root = Path(env.cfg.dataset.root)
+    return np.array([json.loads((root / i.category / i.name / "meta.json").read_text())["grip"]["ok"]
+                     for i in env.instances])  # fmt: skip
 
 
 def _run(env, step, state, policy, steps):
@@ -109,6 +120,7 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
     started, ended = np.full(n, -1), np.full(n, -1)
     hold_z, top_z = np.zeros(n), np.full(n, -np.inf)
     hold_tip = np.zeros((n, 3))
+    succeeded = np.zeros(n, bool)
     tip_site = env.tip_sites[FINGERS.index("index")]
 
     def index_tip_local(state):
@@ -138,6 +150,7 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
             m["index_shift"] < e.index_tolerance
         )
         assert np.array_equal(m["success"][done] > 0, held[done] & (started[done] >= 0))
+        succeeded[done] = m["success"][done] > 0
         rising = testing & ~done
         top_z[rising] = np.maximum(top_z[rising], hand_z[rising])
         ended[done] = t
@@ -148,6 +161,10 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
     assert np.all(ended[reached] - started[reached] == e.close_steps + e.lift_steps)
     assert np.all(top_z[reached] - hold_z[reached] > 0.8 * e.lift_height), top_z - hold_z
     assert np.array_equal(np.asarray(state.info["instance_id"]), slots)  # also after auto-resets
+    # MJX agrees with the bake's CPU grip check: every grasp that passed it succeeds here too
+    ok = _grip_ok(env)[slots]
+    assert ok.any(), "no instance of the test dataset passed the grip check: nothing to compare"
+    assert np.all(succeeded[ok]), (succeeded, ok)
 
 
 def test_eval_mode_random_policy_has_no_pregrasp(explicit_eval):
