@@ -154,6 +154,25 @@ def test_spray_bottle_nozzle_points_forward(dataset):
         assert obj.parts["grip_axis"] == [0.0, 0.0, 1.0]
 
 
+def test_spray_bottle_grip_is_a_section_the_hand_can_wrap(dataset):
+    """docs/dataset-generators.md: below the cap a 2.8-3.1 cm deep, 2.5-2.9 cm wide grip reaching
+    7 cm below the trigger point (the hand's span below its index), the trigger's front 8-14 mm
+    ahead of the grip's front, and nothing above the grip's bottom behind the grip's back (the
+    palm's place), measured on the mesh."""
+    for obj in dataset["spray_bottle"]:
+        centre, tp = np.asarray(obj.parts["grip_center"]), np.asarray(obj.parts["trigger_point"])
+        depth, width = _chord(obj, centre, [1.0, 0.0, 0.0]), _chord(obj, centre, [0.0, 1.0, 0.0])
+        assert 0.028 - 0.002 <= depth <= 0.031 + 0.002, (obj.instance_id, depth)
+        assert 0.025 - 0.002 <= width <= 0.029 + 0.002, (obj.instance_id, width)
+        low = centre + [0.0, 0.0, tp[2] - 0.07 - centre[2]]
+        assert _chord(obj, low, [1.0, 0.0, 0.0]) <= 0.031 + 0.002, (obj.instance_id, "grip too short")
+        front = centre[0] + depth / 2
+        assert 0.008 - 0.002 <= tp[0] - front <= 0.014 + 0.002, (obj.instance_id, tp[0] - front)
+        v = obj.mesh.vertices
+        above = v[v[:, 2] > low[2]]
+        assert above[:, 0].min() >= centre[0] - depth / 2 - 0.001, (obj.instance_id, above[:, 0].min())
+
+
 def test_mug_handle_has_a_through_hole_at_minus_x(dataset):
     for obj in dataset["mug"]:
         c = np.asarray(obj.parts["handle_opening_center"])

@@ -291,14 +291,15 @@ def test_trigger_targets_follow_a_slanted_face():
     np.testing.assert_allclose(forward[1:], np.tan(np.radians(10.0)), atol=0.07)
 
 
-def test_drill_candidates_start_with_enclosing_grasps():
-    """The drill's grip section fits the hand: its first candidates put the palm on the grip's back
-    (roll within ENCLOSING_ROLL_DEG) with middle, ring+little and thumb in contact, the power
-    grasp the close-and-lift test holds (docs/dataset.md)."""
+@pytest.mark.parametrize("category", ["drill", "spray_bottle"])
+def test_trigger_tool_candidates_start_with_enclosing_grasps(category):
+    """The drill's and the spray bottle's grip section fits the hand: their first candidates put
+    the palm on the grip's back (roll within ENCLOSING_ROLL_DEG) with middle, ring+little and
+    thumb in contact, the power grasp the close-and-lift test holds (docs/dataset.md)."""
     from fcg.dataset_tools.grasps import ENCLOSING_ROLL_DEG
 
     for index in (0, 5, 9):
-        obj = generate("drill", index)
+        obj = generate(category, index)
         first = explicit_candidates(obj)[0][1]
         assert abs(first["roll_deg"]) <= ENCLOSING_ROLL_DEG + 1e-9, (obj.instance_id, first)
         assert all(first["contacts"].values()), (obj.instance_id, first)

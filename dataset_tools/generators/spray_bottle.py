@@ -55,7 +55,7 @@ def build(rng: np.random.Generator) -> Built:
     # of the palm, which must cover the grip's depth, the trigger's gap, thickness and slant and
     # one finger radius: a 2.8-3.1 cm deep, 2.5-2.9 cm wide grip (a sprayer's 28 mm neck).
     grip_hd = p.uniform("grip_half_depth", 0.014, 0.0155)
-    grip_hw = min(p.uniform("grip_half_width", 0.0125, 0.0145), by - 0.004)
+    grip_hw = p.uniform("grip_half_width", 0.0125, 0.0145)  # the bottle is >= 5.3 cm wide
     grip_exponent = p.uniform("grip_exponent", 2.0, 3.0)
     # The hand spans 7.1 cm below its index (the palm's edge; the little finger 5.7 cm) and the
     # index presses 1.6-3.2 cm below the cap's top (the trigger point, then down the trigger:
@@ -153,7 +153,9 @@ def build(rng: np.random.Generator) -> Built:
     press = -unit(fwd - slope * up)
 
     solid = csg.union([bottle, neck, cap, head, nozzle, trigger])
-    z_grip = trigger_point[2] - 0.025  # on the grip, below the trigger
+    # on the grip where the middle, ring and little fingers wrap it (1.9-5.7 cm below the index),
+    # below the lever's end
+    z_grip = trigger_point[2] - 0.035
     return Built(
         solid=solid,
         points={"trigger_point": trigger_point, "grip_center": np.array([0.0, 0.0, z_grip])},
