@@ -115,7 +115,7 @@ _NOT_YET = pytest.mark.xfail(
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "category", ["drill", pytest.param("spray_bottle", marks=_NOT_YET), pytest.param("mug", marks=_NOT_YET)]
+    "category", ["drill", "spray_bottle", pytest.param("mug", marks=_NOT_YET)]
 )
 def test_default_generator_grasp_holds_and_is_reached(category):
     from fcg.dataset_tools.collision import batchable_hulls
