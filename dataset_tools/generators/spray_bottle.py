@@ -58,7 +58,7 @@ def build(rng: np.random.Generator) -> Built:
     grip_hw = p.uniform("grip_half_width", 0.0125, 0.0145)  # the bottle is >= 5.3 cm wide
     grip_exponent = p.uniform("grip_exponent", 2.0, 3.0)
     # The hand spans 7.1 cm below its index (the palm's edge; the little finger 5.7 cm) and the
-    # index presses 1.6-3.2 cm below the cap's top (the trigger point, then down the trigger:
+    # index presses 1.7-3.4 cm below the cap's top (the trigger point, then down the trigger:
     # grasps._trigger_targets): the grip reaches 9.5-10.5 cm below the cap's top before the
     # shoulder widens to the body.
     grip_len = p.uniform("grip_length", 0.095, 0.105)
