@@ -383,6 +383,11 @@ PITCH_PENALTY = 0.04  # metres of palm gap per radian of pitch (10 deg: 7 mm, mo
 # from the side with the palm beside the mug).
 MIN_INDEX_FLEXION = {"mug": 1.2}
 SLIDE_STEP = 0.004  # index target positions along a mug handle's opening or down a trigger's face
+# ... and across a mug's opening (towards the body or the bar): CoACD cuts a C handle into an upper
+# and a lower piece whose hulls fill the opening but for a wedge, which lies off the opening's
+# centre line on some mugs (measured: the collision hulls leave 8.5 mm (a finger's radius) free
+# at no point of that line on 4 of 13 default mugs).
+ACROSS_STEP = 0.005
 # A trigger's lower part: the index may press up to this far below the trigger's centre (the
 # drills' and sprays' triggers are 20-48 mm tall), on its face (_trigger_targets).
 TRIGGER_SLIDE_LIMIT = 0.012
@@ -583,14 +588,27 @@ def _slides(obj: GeneratedObject, surface: _Surface) -> tuple[np.ndarray, np.nda
     centre, axis = index_target(obj), functional_axis(obj)
     if obj.category != "mug":
         return _trigger_targets(centre, axis, -_unit(obj.parts["trigger_press_dir"]), surface)
+    slides = _opening_offsets(surface, centre, axis, SLIDE_STEP)
+    across = _unit(np.cross(obj.parts["handle_axis"], axis))  # in the handle's plane, across the bar
+    along, targets = [], []
+    for slide in slides:
+        point = centre + slide * axis
+        for offset in _opening_offsets(surface, point, across, ACROSS_STEP):
+            along.append(slide)
+            targets.append(point + offset * across)
+    return np.array(along), np.array(targets)
+
+
+def _opening_offsets(surface: _Surface, point: np.ndarray, direction: np.ndarray, step: float) -> np.ndarray:
+    """Offsets (multiples of ``step``, 0 included) from ``point`` along +-``direction`` that keep the
+    index one index radius (+ ``CONTACT_TOLERANCE``) short of where the line leaves the hole."""
     probe = np.arange(0.0, 0.1, 0.001)
     reach = []
     for sign in (1.0, -1.0):
-        inside = surface(centre + sign * probe[:, None] * axis) < 0.0
-        wall = probe[inside.argmax()] if inside.any() else 0.0  # open to that side: no slide there
+        inside = surface(point + sign * probe[:, None] * direction) < 0.0
+        wall = probe[inside.argmax()] if inside.any() else 0.0  # open to that side: no offset there
         reach.append(max(wall - hand.INDEX.radius - CONTACT_TOLERANCE, 0.0))
-    slides = np.arange(-np.floor(reach[1] / SLIDE_STEP), np.floor(reach[0] / SLIDE_STEP) + 1) * SLIDE_STEP
-    return slides, centre + slides[:, None] * axis
+    return np.arange(-np.floor(reach[1] / step), np.floor(reach[0] / step) + 1) * step
 
 
 def _trigger_targets(

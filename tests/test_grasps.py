@@ -17,6 +17,9 @@ from fcg.dataset_tools.grasps import (
     ConstraintGrasp,
     ExplicitGrasp,
     Grasps,
+    _slides,
+    _Surface,
+    _unit,
     auto_grasps,
     explicit_candidates,
     explicit_grasp,
@@ -184,10 +187,12 @@ def test_auto_grasps_are_valid_and_consistent(auto):
         assert c.hand_quat == e.hand_quat
         # Constraint target: one finger radius off the trigger face, or in the handle's opening on
         # the bar's axis through its centre (slid along it to lift the hand off the table).
-        if obj.category == "mug":
-            slide = np.subtract(c.index_tip, obj.parts["handle_opening_center"])
-            np.testing.assert_allclose(slide, report["slide"] * functional_axis(obj), atol=1e-12)
-            assert abs(report["slide"]) < 0.03, (iid, report)
+        if obj.category == "mug":  # slid along the bar and across the opening, in the handle's plane
+            offset = np.subtract(c.index_tip, obj.parts["handle_opening_center"])
+            assert offset @ functional_axis(obj) == pytest.approx(report["slide"], abs=1e-12)
+            across = offset - report["slide"] * functional_axis(obj)
+            assert abs(across @ np.asarray(obj.parts["handle_axis"])) < 1e-12, (iid, report)
+            assert abs(report["slide"]) < 0.03 and np.linalg.norm(across) < 0.03, (iid, report)
         else:  # the trigger's centre or its face further down (_trigger_targets)
             assert -TRIGGER_SLIDE_LIMIT - 1e-9 <= report["slide"] <= 0.0, (iid, report)
             along = np.subtract(c.index_tip, index_target(obj)) @ functional_axis(obj)
@@ -503,3 +508,21 @@ def test_start_approach_pre_shapes_a_thumb_that_would_start_inside_the_object():
 
     start = np.array([0.0, 0.0, -0.05])
     assert _capsule_clearance(_HullSurface(block), np.eye(3), start, hand.ACTUATED_RANGE[:, 0], [0])[0] < 0
+
+
+def test_mug_index_targets_scan_the_opening_along_and_across_the_bar():
+    """CoACD's hulls of a C handle leave only a wedge of its opening free, off the centre line on
+    some mugs: the index targets cover the opening in both directions of the handle's plane."""
+    obj = generate("mug", 6, seed=0)  # the default dataset's widest opening (62 mm)
+    surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
+    slides, targets = _slides(obj, surface)
+    centre, axis = np.asarray(obj.parts["handle_opening_center"]), functional_axis(obj)
+    offsets = targets - centre
+    np.testing.assert_allclose(offsets @ axis, slides, atol=1e-12)
+    across = offsets - slides[:, None] * axis
+    towards_body = across @ _unit(np.cross(obj.parts["handle_axis"], axis))
+    assert towards_body.min() < -0.009 and towards_body.max() > 0.009  # both sides of the centre line
+    assert slides.min() < -0.009 and slides.max() > 0.009
+    assert np.allclose(across[:, 1], 0.0)  # in the handle's plane
+    assert surface(targets).min() > 0.003  # all inside the opening, clear of the handle and the wall
+    assert len(np.unique(np.round(targets, 9), axis=0)) == len(targets)
