@@ -581,10 +581,13 @@ def _slides(obj: GeneratedObject, surface: _Surface) -> tuple[np.ndarray, np.nda
     """Offsets of the index target along :func:`functional_axis` that keep its function, and the
     targets ``[S, 3]`` there.
 
-    A mug's index may pass anywhere through the handle's opening, i.e. up to one index radius (+
-    ``CONTACT_TOLERANCE``) short of where the line from the opening centre along the handle bar
-    leaves the hole (found on the mesh), in ``SLIDE_STEP`` steps. A trigger may be pressed on
-    any part of its face below its centre (:func:`_trigger_targets`)."""
+    A mug's index may pass anywhere through the handle's opening: ``SLIDE_STEP`` steps along the
+    line from the opening centre along the handle bar, and from each of them ``ACROSS_STEP``
+    steps across the opening in the handle's plane (towards the body or the bar), each up to one
+    index radius (+ ``CONTACT_TOLERANCE``) short of where its line leaves the hole (found on the
+    mesh; :func:`_opening_offsets`). The slide (the cost's term) is the along-the-bar part; the
+    collision hulls decide which targets the index fits (:func:`explicit_candidates`). A trigger
+    may be pressed on any part of its face below its centre (:func:`_trigger_targets`)."""
     centre, axis = index_target(obj), functional_axis(obj)
     if obj.category != "mug":
         return _trigger_targets(centre, axis, -_unit(obj.parts["trigger_press_dir"]), surface)
