@@ -114,9 +114,7 @@ _NOT_YET = pytest.mark.xfail(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "category", ["drill", "spray_bottle", pytest.param("mug", marks=_NOT_YET)]
-)
+@pytest.mark.parametrize("category", ["drill", "spray_bottle", pytest.param("mug", marks=_NOT_YET)])
 def test_default_generator_grasp_holds_and_is_reached(category):
     from fcg.dataset_tools.collision import batchable_hulls
     from fcg.dataset_tools.decompose import decompose

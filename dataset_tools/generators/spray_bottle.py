@@ -89,7 +89,9 @@ def build(rng: np.random.Generator) -> Built:
     scale = scale / np.max(scale)  # the widest section is exactly (bx, by)
     section = csg.superellipse(bx, by, exponent, SECTION_POINTS)
     grip_section = csg.superellipse(grip_hd, grip_hw, grip_exponent, SECTION_POINTS)
-    sections = [section * s for s in scale] + [0.5 * (section * scale[-1] + grip_section)] + [grip_section] * 2
+    sections = (
+        [section * s for s in scale] + [0.5 * (section * scale[-1] + grip_section)] + [grip_section] * 2
+    )
     levels = np.concatenate([levels, [z_body_top + 0.45 * shoulder_h, z_grip_bot, z_neck_bot]])
     rings = [np.column_stack([c, np.full(SECTION_POINTS, z)]) for c, z in zip(sections, levels, strict=True)]
     bottle = csg.union(
