@@ -1,13 +1,9 @@
 # GPU call: env throughput at 8,192 envs with and without MJX contact caps (docs/performance.md).
 # Run from the repo root on the device with carry [".whl", ".data"] (make gpu-wheels; a baked dataset
 # in .data/paper). Writes bench-*.json to $OUT.
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl &&
-  python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site . || exit 1
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 FCG_HOME=/tmp/fcgh
-R=$PWD; cd /tmp; nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-b() { tag=$1; shift; timeout ${T:-170} python3 -m fcg bench env --dataset $R/.data/paper --steps 30 \
-  --out $OUT/bench-$tag.json "$@" 2>&1 | grep -v -i warp | grep -E -v "━|^\s*$" | tail -22 ; }
-b base-8k --envs 8192
-b cap12-48-8k --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=48
-T=90 b cap12-48-8k-cached --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=48
-b cap8-32-8k --envs 8192 --set env.max_geom_pairs=8 --set env.max_contact_points=32
+. docs/gpu-scripts/device-env.sh
+T=${T:-170} TAIL=22
+bench_env base-8k --envs 8192
+bench_env cap12-48-8k --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=48
+T=90 bench_env cap12-48-8k-cached --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=48
+bench_env cap8-32-8k --envs 8192 --set env.max_geom_pairs=8 --set env.max_contact_points=32

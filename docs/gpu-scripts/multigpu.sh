@@ -10,10 +10,7 @@
 #   TRAIN_MIN=8 COUNTS= bash docs/gpu-scripts/multigpu.sh   # only train on all GPUs for 8 minutes
 # Writes $OUT/multigpu-<N>.json per count, $OUT/multigpu-scaling.json (all rows, with speedup and
 # efficiency = steps/s(N) / (N x steps/s(1))), and with TRAIN_MIN $OUT/train-metrics.jsonl.
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl &&
-  python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site . || exit 1
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 FCG_HOME=/tmp/fcgh COLUMNS=160
-R=$PWD; cd /tmp; nvidia-smi --query-gpu=index,name,memory.total --format=csv,noheader
+. docs/gpu-scripts/device-env.sh
 GPUS=$(nvidia-smi --query-gpu=index --format=csv,noheader | wc -l)
 PRESET=${PRESET:-paper-explicit} PER=${PER:-4096} UPDATES=${UPDATES:-5}
 COUNTS=${COUNTS-1 2 4 8}

@@ -6,13 +6,10 @@
 # and no deeply nested folders, so a plain run folder would come back without its checkpoints):
 # it is unpacked into /tmp/runs, trained, and packed again into $OUT/<NAME>.tgz (copy it back into
 # .gpu-runs/ for the next call). metrics.jsonl, meta.json and eval/results.* also come back loose.
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl 2>/dev/null &&
-  python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site . || exit 1
-export PYTHONPATH=/tmp/site PYTHONUNBUFFERED=1 FCG_HOME=/tmp/fcgh COLUMNS=160
+. docs/gpu-scripts/device-env.sh
 PRESET=$1 NAME=$2 MINUTES=$3; shift 3
-R=$PWD; rm -rf /tmp/runs; mkdir -p /tmp/runs /tmp/fcgh
+rm -rf /tmp/runs; mkdir -p /tmp/runs /tmp/fcgh
 [ -f $R/.gpu-runs/$NAME.tgz ] && tar -xzf $R/.gpu-runs/$NAME.tgz -C /tmp/runs
-cd /tmp; nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 if [ "$MINUTES" = 0 ]; then          # evaluate only (EVAL=1): the archive's run as it is
   [ -n "$(ls /tmp/runs)" ] || { echo "no .gpu-runs/$NAME.tgz to evaluate"; exit 1; }
 elif [ -n "$(ls /tmp/runs)" ]; then   # the unpacked archive holds exactly this run
