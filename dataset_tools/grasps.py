@@ -493,13 +493,19 @@ def hand_mesh_clearance(mesh, frame: np.ndarray, pos: np.ndarray, joints: np.nda
     return {"palm": float(_palm_gap(surface, frame, pos)), "digits": float(digits.min())}
 
 
+def _approach_path(pos: np.ndarray, back: np.ndarray, distance: float = APPROACH_DISTANCE) -> np.ndarray:
+    """[..., APPROACH_SAMPLES, 3]: the hand positions of a straight approach, from the grasp
+    position ``pos`` [..., 3] to ``distance`` behind it along the unit ``back`` [..., 3]."""
+    steps = np.linspace(0.0, distance, APPROACH_SAMPLES)[:, None]
+    return pos[..., None, :] + steps * back[..., None, :]
+
+
 def _open_thumb_clearance(surface: _Surface, frames: np.ndarray, pos: np.ndarray) -> np.ndarray:
     """[N]: the open thumb's smallest clearance along the open hand's straight approach to each
     pose (``APPROACH_DISTANCE`` before it along the palm normal, in ``APPROACH_SAMPLES`` steps):
     the stage-1 start and the reference controller move the open hand in along that line, and
     an open thumb inside the object there knocks it over."""
-    back = np.linspace(0.0, APPROACH_DISTANCE, APPROACH_SAMPLES)
-    starts = pos[:, None] - back[None, :, None] * frames[:, None, :, 2]  # [N, B, 3]
+    starts = _approach_path(pos, -frames[..., :, 2])  # [N, B, 3]
     clear = _capsule_clearance(surface, frames[:, None], starts, open_hand_joints(), [0])[..., 0]
     return clear.min(axis=1)
 
@@ -566,7 +572,7 @@ def start_approach(
     backs = [normal_back] + ([flat / np.linalg.norm(flat)] if np.linalg.norm(flat) > 0.3 else [])
     options = []
     for back in backs:
-        path = pos[None] + np.linspace(0.0, distance, APPROACH_SAMPLES)[:, None] * back  # [B, 3]
+        path = _approach_path(pos, back, distance)  # [B, 3]
         joints, thumb = _start_thumb(surface, frame, path, target_opposition)
         start = min(float(_palm_gap(surface, frame, path[-1])),
                     float(_capsule_clearance(surface, frame, path[-1], joints, range(5)).min()))  # fmt: skip
@@ -860,6 +866,7 @@ __all__ = [
     "ConstraintGrasp",
     "ExplicitGrasp",
     "Grasps",
+    "StartApproach",
     "approach_table_clearance",
     "auto_grasps",
     "checked_grasps",
@@ -877,7 +884,6 @@ __all__ = [
     "parse_grasps",
     "quat_from_frame",
     "save_grasps",
-    "StartApproach",
     "start_approach",
 ]
 

@@ -267,13 +267,10 @@ def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
 
     r, dt = scene.cfg.reward, scene.cfg.env.control_dt
     joints = np.asarray(joints, float)
-    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), NEAR_OFFSET)
-    open_fingers = np.clip(
-        start.joints, scene.hand_range[:, 0], scene.hand_range[:, 1]
-    )  # the env's start hand
-    scene.place(hand_pos, hand_quat, NEAR_OFFSET, open_fingers, joints, start.back)
+    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), NEAR_OFFSET)  # the env's
+    scene.place(hand_pos, hand_quat, NEAR_OFFSET, start.joints, joints, start.back)
     start_obj = scene.object_pose()[0]
-    fingers = open_fingers
+    fingers = start.joints
     push, best = 0.0, (np.inf, np.inf, np.inf)
     for step in range(1, scene.cfg.env.episode_steps + 1):
         pos, quat = scene.hand_pose()
@@ -282,7 +279,7 @@ def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
         grasp_quat = quat_mul(o_quat, scene.target_quat)
         back = quat_rotate(o_quat, start.back)
         goal, at_grasp = approach_goal(pos, quat, grasp_pos, grasp_quat, r.threshold_rotation, back)
-        finger_goal = joints if bool(at_grasp) else open_fingers
+        finger_goal = joints if bool(at_grasp) else start.joints
         # grasp_approach_action's finger channel (gain 0.5), integrated as the env does
         step_f = np.clip(0.5 * (finger_goal - fingers) / (r.v_finger * dt), -1.0, 1.0) * r.v_finger * dt
         fingers = np.clip(fingers + step_f, scene.hand_range[:, 0], scene.hand_range[:, 1])

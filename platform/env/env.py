@@ -294,17 +294,15 @@ class Env:
         chain = self.chain
         tip = S.index_tip_in_hand(m, chain, int(self.tip_sites[FINGERS.index("index")]))
         hand_targets = [self._start_hand_target(inst, tip) for inst in self.instances]
-        self.start_approaches = self._start_approaches(hand_targets)
-        self.start_back = jnp.asarray(np.stack([a.back for a in self.start_approaches]), jnp.float32)
-        self.start_fingers = jnp.asarray(np.stack([a.joints for a in self.start_approaches]), jnp.float32)
+        approaches = self._start_approaches(hand_targets)
+        self.start_back = jnp.asarray(np.stack([a.back for a in approaches]), jnp.float32)
+        self.start_fingers = jnp.asarray(np.stack([a.joints for a in approaches]), jnp.float32)
         nominal = S.nominal_starts(
             m, chain, self.neutral_arm, self.base_pos, self.table_height, DROP_CLEARANCE,
-            [np.asarray(v) for v in self.vertices], hand_targets, NEAR_OFFSET,
-            [a.back for a in self.start_approaches],
+            [np.asarray(v) for v in self.vertices], hand_targets, NEAR_OFFSET, [a.back for a in approaches],
         )  # fmt: skip
         self.nominal = nominal
         self.nominal_arm = jnp.asarray(nominal.arm_q)
-
         self.nominal_obj_pos = jnp.asarray(nominal.obj_pos)
         self.nominal_obj_quat = jnp.asarray(nominal.obj_quat)
         self.nominal_approach = jnp.asarray(nominal.approach)

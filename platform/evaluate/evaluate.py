@@ -114,10 +114,14 @@ def evaluate_run(
         "attempts_per_object": attempts, "episode_steps": config.eval.episode_steps, "confidence": 0.95,
         "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
     }  # fmt: skip
+    root = dataset_root(config.dataset)
+    data_hash = dataset_hash(root)  # '' for the toy env (no baked dataset)
     if config.env.kind == "mjx":
-        root = dataset_root(config.dataset)
-        results["dataset"] = {"root": str(root), "hash": dataset_hash(root),
-                              "trained_on": run.meta().get("dataset_hash")}  # fmt: skip
+        results["dataset"] = {
+            "root": str(root),
+            "hash": data_hash,
+            "trained_on": run.meta().get("dataset_hash"),
+        }
     for i, name in enumerate(splits):
         env = eval_env(config, name)
         state, meta = load_policy_state(config, env, checkpoint)
@@ -134,8 +138,7 @@ def evaluate_run(
             record=config.eval.record_rollouts if hasattr(env, "recording_model") else 0,
         )
         if outcome.trace is not None:
-            meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed,
-                    "dataset_hash": dataset_hash(dataset_root(config.dataset))}  # fmt: skip
+            meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash}
             paths = write_rollouts(env, outcome.trace, run.rollouts, name, meta)
             results.setdefault("rollouts", []).extend(str(p.relative_to(run.path)) for p in paths)
         n, s = outcome.counts(env.num_instances)
