@@ -43,10 +43,12 @@ test: setup
 test-all: setup
 	$(PY) -m pytest -q -m ""
 
-# The README's main job, on the embedded default (CPU). What it runs grows with the platform:
-# today the MJX robot env is too slow to step on a CPU (docs/performance.md), so the trainer runs
-# on its own toy task while the dataset, robot and viewer parts run for real.
+# The README's main job, on the embedded default (CPU, <= 15 min on a fresh 2-core machine): the
+# smoke dataset baked and checked, PPO on the MJX robot env for DEMO_TRAIN_MIN minutes (stage 1 of
+# the curriculum; a CPU gets ~150 env steps/s, far too few for stage-1 success: docs/results.md),
+# its evaluation with the paper's protocol and a recorded rollout, and the command to replay it.
 DEMO_OUT ?= runs/demo
+DEMO_TRAIN_MIN ?= 4
 demo: setup
 	@mkdir -p $(DEMO_OUT)
 	$(FCG) --version
@@ -55,10 +57,11 @@ demo: setup
 	$(FCG) dataset show drill_000 --name smoke -o $(DEMO_OUT)/drill_000.png
 	$(FCG) robot show --out $(DEMO_OUT)/robot.png
 	$(FCG) train --preset paper-explicit --dry-run --set ppo.num_envs=4096 > $(DEMO_OUT)/paper-explicit.yaml
-	$(FCG) train --preset toy --name demo-toy --tags demo
-	$(FCG) eval demo-toy
+	$(FCG) train --preset smoke --name demo-smoke --tags demo --time-limit $(DEMO_TRAIN_MIN)
+	$(FCG) eval demo-smoke --split test --attempts 1 --num-envs 3
 	$(FCG) runs ls
-	@echo "demo outputs: $(DEMO_OUT)/ (dataset sheet, robot render, resolved paper config) and runs/ (the toy run, its eval table)"
+	@echo "demo outputs: $(DEMO_OUT)/ (dataset sheet, robot render, resolved paper config) and the run demo-smoke"
+	@echo "(config, metrics, checkpoint, eval/results.md, rollouts/*.mcap); replay: $(FCG) view demo-smoke"
 
 # Re-take the viewer screenshots in docs/ (the browser tests, copying their screenshots).
 screenshots: setup

@@ -299,6 +299,13 @@ class PPOConfig(Section):
     critic_hidden_sizes: list[int] | None = Field(None, description="None: same as hidden_sizes")
     activation: Literal["elu", "relu", "tanh"] = "elu"
     init_log_std: float = Field(0.0, le=2)
+    actor_output_scale: float = Field(
+        1.0,
+        gt=0,
+        description="the actor's last layer is initialised this much smaller (bias 0 when < 1): 1 is "
+        "rl_games' PyTorch default (mean actions ~0.3 at the start); 0.01 starts near zero actions "
+        "(CleanRL, Andrychowicz et al. 2021), which keeps a random start from driving the hand away",
+    )
     normalize_observations: bool = True
     clip_observations: float = Field(5.0, gt=0, description="normalised observations are clipped to +-this")
     normalize_values: bool = Field(

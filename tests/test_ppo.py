@@ -150,3 +150,18 @@ def test_value_loss_works_in_standardised_units():
     # and the value in return units undoes the standardisation
     value = policy.value(state.params, state.critic_stats, state.value_stats, batch.critic_obs)
     np.testing.assert_allclose(value, np.asarray(out) * std + 10.0, rtol=1e-5)
+
+
+def test_actor_output_scale_starts_near_zero_actions():
+    """actor_output_scale 0.01 shrinks the initial action means 100x (last layer scaled, bias 0); the
+    hidden layers and the critic are the default init, drawn from the same keys."""
+    obs = jax.random.normal(jax.random.PRNGKey(1), (256, 6)) * 3.0
+    states, means = {}, {}
+    for scale in (1.0, 0.01):
+        cfg = PPOConfig(num_envs=8, rollout_steps=4, num_minibatches=2, hidden_sizes=[16], actor_output_scale=scale)
+        states[scale] = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, cfg)
+        means[scale] = ppo.make_policy(cfg).actor_mean(states[scale].params, states[scale].obs_stats, obs)
+    assert float(jnp.abs(means[1.0]).mean()) > 0.05
+    bias = states[1.0].params["actor"][-1]["b"]
+    assert jnp.allclose(means[0.01], 0.01 * (means[1.0] - bias), atol=1e-6)
+    assert jnp.array_equal(states[0.01].params["critic"][-1]["b"], states[1.0].params["critic"][-1]["b"])

@@ -14,6 +14,11 @@ ppo:
   update_epochs: 4
   total_env_steps: 200000
   hidden_sizes: [128, 64]
+  # near-zero first actions and a narrower start: 64 envs cannot average out a policy that walks
+  # the hand away (same 14 min on this CPU: mean hand distance 7-10 cm vs. 16-18 cm with 1.0 / -1.0;
+  # docs/results.md "CPU runs of the real env")
+  actor_output_scale: 0.01
+  init_log_std: -1.5
 eval:
   attempts: 4
   num_envs: 32

@@ -122,8 +122,12 @@ def init_params(
 ) -> dict:
     k_actor, k_critic = jax.random.split(rng)
     critic_hidden = cfg.critic_hidden_sizes if cfg.critic_hidden_sizes is not None else cfg.hidden_sizes
+    actor = mlp_init(k_actor, [obs_size, *cfg.hidden_sizes, action_size])
+    if cfg.actor_output_scale != 1.0:
+        last = actor[-1]
+        actor[-1] = {"w": last["w"] * cfg.actor_output_scale, "b": jnp.zeros_like(last["b"])}
     return {
-        "actor": mlp_init(k_actor, [obs_size, *cfg.hidden_sizes, action_size]),
+        "actor": actor,
         "log_std": jnp.full((action_size,), cfg.init_log_std, jnp.float32),
         "critic": mlp_init(k_critic, [critic_obs_size, *critic_hidden, 1]),
     }
