@@ -188,29 +188,86 @@ def constraint(smoke_dataset):
     return _compiled(smoke_dataset, env__representation="constraint", curriculum__stages=stages)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the automatic grasps do not hold when closed and lifted (docs/dataset.md, Grip check)",
-)
-def test_scripted_lift_reaches_constraint_target_of_the_lift_stage(constraint):
-    """Stage 2 ("lift": hand further away, lifting required): approach, close, lift; r_T (index
-    tip on its target, hand turned right, object 15 cm up) fires and ends the episode."""
+def _first_episodes(env, reset, step, stage_name, policy):
+    """One rollout at the curriculum stage ``stage_name`` from the first reset (keys 0, 1, ...)
+    that puts every instance in exactly one slot (training draws instances at random; the env has
+    one slot per instance). Per category: did r_T end the slot's first episode, the step it ended
+    on (-1: not within 200), and (D_ip, D_hr) the first time the object was more than 15 cm up
+    (None if it never was)."""
+    stage = [s.name for s in env.cfg.curriculum.stages].index(stage_name)
+    for k in range(200):
+        state = reset(jax.random.PRNGKey(k), stage)
+        played = np.asarray(state.info["instance_id"])
+        if sorted(played.tolist()) == list(range(env.num_instances)):
+            break
+    else:
+        raise AssertionError("no reset among 200 keys put every instance in one slot")
+    ended, success = np.full(env.num_envs, -1), np.zeros(env.num_envs, bool)
+    at_lift = [None] * env.num_envs
+    for t in range(200):
+        state = step(state, policy(state))
+        m = {k: np.asarray(v) for k, v in state.metrics.items()}
+        assert not m["nan_reset"].any(), f"exploding state at step {t}"
+        live = ended < 0
+        for i in np.flatnonzero(live & (m["lift_clearance"] > env.cfg.reward.lift_offset)):
+            at_lift[i] = at_lift[i] or (round(float(m["dist/pos"][i]), 4), round(float(m["dist/rot"][i]), 3))
+        done = np.asarray(state.done) & live
+        success |= done & (m["success"] > 0)
+        ended[done] = t
+        if np.all(ended >= 0):
+            break
+    return {env.instances[played[i]].category: (bool(success[i]), int(ended[i]), at_lift[i])
+            for i in range(env.num_envs)}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def constraint_lift(constraint):
+    """Stage 2 ("lift": hand further away, lifting required), the scripted lift."""
     env, reset, step = constraint
-    lift_stage = [s.name for s in env.cfg.curriculum.stages].index("lift")
-    state = reset(jax.random.PRNGKey(0), lift_stage)
-    success, _, ended, played, state = _run(env, step, state, lambda s: grasp_lift_action(env, s), 200)
-    assert success.all(), f"no r_T for instances {played[~success]} (ended at {ended})"
+    return _first_episodes(env, reset, step, "lift", lambda s: grasp_lift_action(env, s))
+
+
+@pytest.fixture(scope="module")
+def constraint_reach(constraint):
+    """Stage 1 ("reach": no lifting required), the approach alone."""
+    env, reset, step = constraint
+    return _first_episodes(env, reset, step, "reach", lambda s: grasp_approach_action(env, s))
+
+
+MUG_GRASP = pytest.mark.xfail(strict=True, reason=(
+    "the smoke bake's mug grasp is not reached (the index closing into the handle pushes mug and "
+    "hand: index tip >= 25 mm off in MJX; the bake's CPU reach test 8 mm off, 4 mm push) and does "
+    "not lift the mug (0 of the bake's 24 candidates held; 1 mm in MJX); docs/env.md 'Scripted lift'"))  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "category",
+    [
+        "drill",
+        pytest.param("spray_bottle", marks=pytest.mark.xfail(strict=True, reason=(
+            "the grasp turns the bottle in the hand once the table no longer carries it: at 15 cm up "
+            "D_hr 0.31-0.99 rad, index tip 12-42 mm off (r_T: 0.15 rad, 1 cm), every closing and "
+            "lifting schedule tried; docs/env.md 'Scripted lift'"))),
+        pytest.param("mug", marks=MUG_GRASP),
+    ],
+)  # fmt: skip
+def test_scripted_lift_reaches_constraint_target_of_the_lift_stage(constraint_lift, category):
+    """Approach, close, lift (``grasp_lift_action``): r_T (index tip on its target, hand turned
+    right, object 15 cm up) fires and ends the episode."""
+    success, ended, at_lift = constraint_lift[category]
+    assert success, f"{category}: no r_T (ended at step {ended}; D_ip, D_hr at 15 cm up: {at_lift})"
+
+
+@pytest.mark.parametrize("category", ["drill", "spray_bottle", pytest.param("mug", marks=MUG_GRASP)])
+def test_scripted_approach_reaches_constraint_target_of_the_reach_stage(constraint_reach, category):
+    """Without lifting in the success criterion the approach alone ends the episode on r_T."""
+    success, ended, _ = constraint_reach[category]
+    assert success, f"{category}: no r_T at the reach stage (ended at step {ended})"
 
 
 def test_constraint_lift_stage_needs_the_lift(constraint):
-    """The same approach without lifting ends no lift-stage episode, and the reach stage (no
-    lift required) ends on it: r_T's lifting term is what the stages switch."""
+    """The same approach without lifting ends no lift-stage episode: r_T's lifting term is what
+    the stages switch."""
     env, reset, step = constraint
-    names = [s.name for s in env.cfg.curriculum.stages]
-    approach = lambda s: grasp_approach_action(env, s)  # noqa: E731
-    success, *_ = _run(env, step, reset(jax.random.PRNGKey(1), names.index("lift")), approach, 200)
-    assert not success.any()
-    success, _, ended, played, _ = _run(
-        env, step, reset(jax.random.PRNGKey(2), names.index("reach")), approach, 200
-    )
-    assert success.all(), f"no r_T at the reach stage for instances {played[~success]} (ended at {ended})"
+    outcome = _first_episodes(env, reset, step, "lift", lambda s: grasp_approach_action(env, s))
+    assert not any(success for success, *_ in outcome.values()), outcome
