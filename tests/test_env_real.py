@@ -245,9 +245,9 @@ MUG_GRASP = pytest.mark.xfail(strict=True, reason=(
     [
         "drill",
         pytest.param("spray_bottle", marks=pytest.mark.xfail(strict=True, reason=(
-            "the grasp turns the bottle in the hand once the table no longer carries it: at 15 cm up "
-            "D_hr 0.31-0.99 rad, index tip 12-42 mm off (r_T: 0.15 rad, 1 cm), every closing and "
-            "lifting schedule tried; docs/env.md 'Scripted lift'"))),
+            "the grasp's squeeze turns the bottle in the hand once the table no longer carries it: at "
+            "15 cm up D_hr 0.32-0.94 rad, index tip 15-42 mm off (r_T: 0.15 rad, 1 cm); 8 other closing "
+            "and lifting schedules: >= 0.21 rad or dropped; docs/env.md 'Scripted lift'"))),
         pytest.param("mug", marks=MUG_GRASP),
     ],
 )  # fmt: skip
