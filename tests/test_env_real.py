@@ -216,8 +216,9 @@ def _first_episodes(env, reset, step, stage_name, policy):
         ended[done] = t
         if np.all(ended >= 0):
             break
-    return {env.instances[played[i]].category: (bool(success[i]), int(ended[i]), at_lift[i])
-            for i in range(env.num_envs)}  # fmt: skip
+    categories = [env.instances[i].category for i in played]
+    assert len(set(categories)) == env.num_envs, f"one instance per category expected, got {categories}"
+    return {c: (bool(success[i]), int(ended[i]), at_lift[i]) for i, c in enumerate(categories)}
 
 
 @pytest.fixture(scope="module")
