@@ -38,7 +38,7 @@ def test_eval_of_a_real_env_run_writes_results_and_rollouts(smoke_dataset, tmp_p
     assert on_disk["rollouts"] == ["rollouts/eval_train_000.mcap", "rollouts/eval_train_001.mcap"]
     for k, rel in enumerate(on_disk["rollouts"]):
         rec = read_recording(run.path / rel)
-        inst = env.instances[k]  # slot k holds instance k
+        inst = env.instances[[0, env.num_instances - 1][k]]  # recorded: instances spread over the list
         assert rec.metadata["object_instance"] == f"{inst.category}/{inst.name}"
         assert rec.metadata["run_id"] == run.id and rec.metadata["dataset_hash"]
         (episode,) = rec.episodes

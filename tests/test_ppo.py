@@ -158,7 +158,9 @@ def test_actor_output_scale_starts_near_zero_actions():
     obs = jax.random.normal(jax.random.PRNGKey(1), (256, 6)) * 3.0
     states, means = {}, {}
     for scale in (1.0, 0.01):
-        cfg = PPOConfig(num_envs=8, rollout_steps=4, num_minibatches=2, hidden_sizes=[16], actor_output_scale=scale)
+        cfg = PPOConfig(
+            num_envs=8, rollout_steps=4, num_minibatches=2, hidden_sizes=[16], actor_output_scale=scale
+        )
         states[scale] = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, cfg)
         means[scale] = ppo.make_policy(cfg).actor_mean(states[scale].params, states[scale].obs_stats, obs)
     assert float(jnp.abs(means[1.0]).mean()) > 0.05

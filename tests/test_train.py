@@ -117,6 +117,8 @@ def test_cli_time_limit_resume_of_a_copied_folder_and_eval(tmp_path):
     assert set(results["splits"]) == {"train", "test"}
     assert results["splits"]["train"]["categories"]["all"]["n"] == 3 * 6  # 6 train objects
     assert results["splits"]["test"]["categories"]["all"]["n"] == 3 * 3  # 3 unseen objects
+    # one eval env holds both splits; each object is reported under its own split only
+    assert set(results["splits"]["train"]["instances"]).isdisjoint(results["splits"]["test"]["instances"])
     assert (copy / "eval" / "results.md").read_text().startswith("# Evaluation of run")
     # fewer parallel envs (a GPU policy on a CPU): the same protocol, every object 3 attempts
     _fcg("eval", str(checkpoint), "--attempts", "3", "--split", "test", "--num-envs", "2")

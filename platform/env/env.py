@@ -73,6 +73,7 @@ class Instance:
     sdf_voxel: float
     grasp_explicit: np.ndarray | None  # [12] hand_pos (3), hand_quat (4), joints (5)
     grasp_constraint: np.ndarray | None  # [7] index_tip (3), hand_quat (4)
+    split: str = ""  # 'train' or 'test' (meta.json); '' where the instance comes from no dataset
 
 
 def _grasp_arrays(grasps: dict, where: str) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -116,7 +117,8 @@ def load_instance(folder: str | Path) -> Instance:
     if category not in CATEGORIES:
         raise DatasetError(f"{folder / 'meta.json'}: category {category!r} is not one of {CATEGORIES}")
     explicit, constraint = _grasp_arrays(grasps, str(folder / "grasps.json"))
-    return Instance(folder.name, category, hulls, sdf, origin.reshape(3), voxel, explicit, constraint)
+    split = str(meta.get("split", ""))
+    return Instance(folder.name, category, hulls, sdf, origin.reshape(3), voxel, explicit, constraint, split)
 
 
 def load_split(root: str | Path, split: str, categories=CATEGORIES) -> list[Instance]:
@@ -264,6 +266,7 @@ class Env:
             [f"{i.category}/{i.name}" for i in instances],
         )  # fmt: skip
         self.category_of = jnp.asarray([CATEGORIES.index(i.category) for i in instances], jnp.int32)
+        self.instance_splits = [i.split for i in instances]  # eval reports train and test of one env
         explicit = self.representation == "explicit"
         targets = [i.grasp_explicit if explicit else i.grasp_constraint for i in instances]
         lacking = [f"{i.category}/{i.name}" for i, t in zip(instances, targets, strict=True) if t is None]
@@ -798,12 +801,12 @@ class Env:
         metrics = {"pregrasp": pregrasp, "index_shift": index_shift}
         return lifted & held, lifted, pregrasp | (phase > 0), metrics, updates
 
-    def trace_frame(self, state: State, count: int) -> dict[str, jnp.ndarray]:
-        """What a recorded step of the first ``count`` slots needs (world frame, ``[count, ...]``):
+    def trace_frame(self, state: State, slots: jnp.ndarray) -> dict[str, jnp.ndarray]:
+        """What a recorded step of the env slots ``slots`` needs (world frame, ``[len(slots), ...]``):
         every body's pose, qpos, the target grasp (hand pose, or index tip + hand orientation, and
         the target joints), the 10 SDF query points with their distances, the 6 hold points."""
-        d = jax.tree_util.tree_map(lambda x: x[:count], state.data)
-        inst = state.info["instance_id"][:count]
+        d = jax.tree_util.tree_map(lambda x: x[slots], state.data)
+        inst = state.info["instance_id"][slots]
         obj_pos, obj_quat = d.xpos[:, self.object_body], d.xquat[:, self.object_body]
         target = self.targets[inst]
         target_pos, target_quat = pose_from_frame(obj_pos, obj_quat, target[:, :3], target[:, 3:7])
@@ -817,11 +820,13 @@ class Env:
             "qpos": d.qpos,
             "target_pos": target_pos,
             "target_quat": target_quat,
-            "target_joints": target[:, 7:12] if self.representation == "explicit" else jnp.zeros((count, 0)),
+            "target_joints": target[:, 7:12]
+            if self.representation == "explicit"
+            else jnp.zeros((len(slots), 0)),
             "sdf_points": points,
             "sdf_distances": jax.vmap(lambda i, p: sdf_query(self.sdf, i, p))(inst, local),
             "hold_points": R.hold_points(tips[:, thumb], tips[:, middle], mids[:, middle]),
-            "stage": state.info["stage"][:count],
+            "stage": state.info["stage"][slots],
         }
 
     def recording_model(self, instance: int, scene_fn=None) -> mujoco.MjModel:

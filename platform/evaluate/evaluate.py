@@ -55,7 +55,8 @@ def check_dataset(run: Run, config: Config) -> None:
 
 
 def eval_env(config: Config, split: str):
-    """The eval-mode env of one split, with a whole number of slots per instance."""
+    """The eval-mode env of ``split`` ('all': train and test objects in one env, one compile),
+    with a whole number of slots per instance."""
     cfg = config.model_copy(deep=True)
     cfg.env.split = cfg.eval.split = split  # the toy env reads env.split, the MJX env eval.split
     env = make_env(cfg, "eval")
@@ -122,29 +123,35 @@ def evaluate_run(
             "hash": data_hash,
             "trained_on": run.meta().get("dataset_hash"),
         }
-    for i, name in enumerate(splits):
-        env = eval_env(config, name)
-        state, meta = load_policy_state(config, env, checkpoint)
-        results["env_steps"] = int(meta["env_steps"])
-        act = deterministic_policy(config, state)
-        outcome = run_attempts(
-            env,
-            act,
-            jax.random.fold_in(jax.random.PRNGKey(seed), i),
-            attempts,
-            stage,
-            getattr(env, "attempt_steps", env.episode_steps),  # explicit MJX: the test may run past it
-            progress=None if progress is None else (lambda b, n, name=name: progress(name, b, n)),
-            record=config.eval.record_rollouts if hasattr(env, "recording_model") else 0,
+    env = eval_env(config, split)
+    state, meta = load_policy_state(config, env, checkpoint)
+    results["env_steps"] = int(meta["env_steps"])
+    outcome = run_attempts(
+        env,
+        deterministic_policy(config, state),
+        jax.random.PRNGKey(seed),
+        attempts,
+        stage,
+        getattr(env, "attempt_steps", env.episode_steps),  # explicit MJX: the test may run past it
+        progress=None if progress is None else (lambda b, n: progress(split, b, n)),
+        record=config.eval.record_rollouts if hasattr(env, "recording_model") else 0,
+    )
+    if outcome.trace is not None:
+        meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash}
+        paths = write_rollouts(env, outcome.trace, run.rollouts, meta)
+        results["rollouts"] = [str(p.relative_to(run.path)) for p in paths]
+    n, s = outcome.counts(env.num_instances)
+    reached = np.bincount(outcome.instance, weights=outcome.pregrasp, minlength=env.num_instances)
+    names, (categories, cat_index) = instance_names(env), instance_categories(env)
+    for name in splits:  # an env of one split holds only that split's objects
+        members = (
+            np.flatnonzero(np.asarray(env.instance_splits) == name)
+            if split == "all"
+            else np.arange(len(names))
         )
-        if outcome.trace is not None:
-            meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash}
-            paths = write_rollouts(env, outcome.trace, run.rollouts, name, meta)
-            results.setdefault("rollouts", []).extend(str(p.relative_to(run.path)) for p in paths)
-        n, s = outcome.counts(env.num_instances)
-        categories, cat_index = instance_categories(env)
         results["splits"][name] = split_results(
-            n, s, int(outcome.pregrasp.sum()), instance_names(env), np.asarray(cat_index), categories
-        )
+            n[members], s[members], int(reached[members].sum()), [names[i] for i in members],
+            np.asarray(cat_index)[members], categories,
+        )  # fmt: skip
     write_results(run.eval_dir, results)
     return results

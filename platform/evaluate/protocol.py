@@ -48,16 +48,22 @@ class Attempts:
 
 
 def make_batch_runner(
-    env, act: Callable[[jax.Array, jax.Array], jax.Array], stage: int, steps: int, record: int = 0
+    env,
+    act: Callable[[jax.Array, jax.Array], jax.Array],
+    stage: int,
+    steps: int,
+    record: tuple[int, ...] = (),
 ):
     """A jitted ``rng -> (instance, success, pregrasp, steps, trace)`` that plays one attempt per
     slot; ``act(obs, key)`` gives the actions (the key is for baselines that act at random).
 
-    ``record > 0`` (envs with ``trace_frame``) also returns the per-step ``trace`` of the first
-    ``record`` slots, each array ``[steps, record, ...]``: ``env.trace_frame(state, record)`` of the
+    ``record`` (slot indices; envs with ``trace_frame``) also returns the per-step ``trace`` of those
+    slots, each array ``[steps, len(record), ...]``: ``env.trace_frame(state, slots)`` of the
     state the action was taken in, the ``action``, and the ``reward``, ``success`` and ``done`` it
     earned (after ``done`` a slot has been reset: cut each slot at its ``steps``). Else ``None``.
     """
+
+    slots = jnp.asarray(record, jnp.int32)
 
     def run(rng):
         k_reset, k_act = jax.random.split(rng)
@@ -69,7 +75,7 @@ def make_batch_runner(
         def body(carry, key):
             state, finished, success, pregrasp, used = carry
             action = act(state.obs, key)
-            frame = env.trace_frame(state, record) if record else None
+            frame = env.trace_frame(state, slots) if record else None
             state = env.step(state, action)
             ends_now = state.done & ~finished
             success = jnp.where(ends_now, state.metrics["success"] > 0.5, success)
@@ -81,7 +87,7 @@ def make_batch_runner(
                     "success": state.metrics["success"], "done": state.done,
                     "truncated": state.info["truncated"], "reward": state.reward,
                 }  # fmt: skip
-                frame = {**frame, "action": action[:record], **{k: v[:record] for k, v in outcome.items()}}
+                frame = {**frame, "action": action[slots], **{k: v[slots] for k, v in outcome.items()}}
             return (state, finished | state.done, success, pregrasp, used), frame
 
         (state, finished, success, pregrasp, used), trace = jax.lax.scan(
@@ -103,20 +109,27 @@ def run_attempts(
     record: int = 0,
 ) -> Attempts:
     """``attempts`` attempts for every instance of ``env`` (batches of ``env.num_envs`` slots);
-    ``record`` slots of the first batch are traced (:func:`make_batch_runner`, ``Attempts.trace``)."""
+    ``record`` attempts of the first batch are traced (:func:`make_batch_runner`, ``Attempts.trace``),
+    of instances spread evenly over the env's list (one per category where there are three)."""
     num_instances = env.num_instances
     if env.num_envs % num_instances:
         raise FcgError(f"eval env has {env.num_envs} slots, not a multiple of its {num_instances} instances")
     per_batch = env.num_envs // num_instances
     batches = math.ceil(attempts / per_batch)
-    record = min(record, env.num_envs) if hasattr(env, "trace_frame") else 0
-    runner = make_batch_runner(env, act, stage, steps, record)
+    record = min(record, num_instances) if hasattr(env, "trace_frame") else 0
+    slots = (
+        tuple(int(i) for i in np.unique(np.linspace(0, num_instances - 1, record).round())) if record else ()
+    )
+    runner = make_batch_runner(env, act, stage, steps, slots)
     parts, trace = [], None
     for b in range(batches):
         instance, success, pregrasp, used, batch_trace = jax.device_get(runner(jax.random.fold_in(rng, b)))
         if b == 0 and record:
             trace = {k: np.asarray(v) for k, v in batch_trace.items()}
-            trace["instance"], trace["steps"] = np.asarray(instance)[:record], np.asarray(used)[:record]
+            trace["instance"], trace["steps"] = (
+                np.asarray(instance)[list(slots)],
+                np.asarray(used)[list(slots)],
+            )
         expected = np.arange(env.num_envs) % num_instances
         if not np.array_equal(np.asarray(instance), expected):
             raise FcgError(

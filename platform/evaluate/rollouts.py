@@ -38,8 +38,9 @@ def _target(trace: dict, t: int, k: int, representation: str) -> dict:
     }
 
 
-def write_rollouts(env, trace: dict, folder: Path, split: str, metadata: dict) -> list[Path]:
-    """One MCAP file per traced slot; ``metadata`` holds run_id, checkpoint, dataset_hash, seed."""
+def write_rollouts(env, trace: dict, folder: Path, metadata: dict) -> list[Path]:
+    """One MCAP file per traced slot, ``eval_<split>_<k>.mcap`` with the instance's split;
+    ``metadata`` holds run_id, checkpoint, dataset_hash, seed."""
     from fcg.record import EpisodeWriter
 
     if not hasattr(env, "recording_model"):
@@ -49,6 +50,7 @@ def write_rollouts(env, trace: dict, folder: Path, split: str, metadata: dict) -
     for k, instance in enumerate(np.asarray(trace["instance"]).tolist()):
         steps = int(trace["steps"][k])
         inst = env.instances[instance]
+        split = inst.split or "all"
         path = folder / f"eval_{split}_{k:03d}.mcap"
         meta = {**metadata, "object_instance": f"{inst.category}/{inst.name}", "split": split}
         model = env.recording_model(instance)

@@ -80,11 +80,12 @@ class ToyReachEnv:
             "test": [TEST_PER_CATEGORY],
             "all": [TRAIN_PER_CATEGORY, TEST_PER_CATEGORY],
         }
-        names, first = [], {"train": 0, "test": TRAIN_PER_CATEGORY}
+        names, splits, first = [], [], {"train": 0, "test": TRAIN_PER_CATEGORY}
         for split, per_category in zip(("train", "test") if config.env.split == "all" else (config.env.split,),
                                        counts[config.env.split], strict=True):  # fmt: skip
             names += [f"{cat}_{first[split] + i:02d}" for i in range(per_category) for cat in self.categories]
-        self.instance_names = names
+            splits += [split] * (per_category * c)
+        self.instance_names, self.instance_splits = names, splits
         self.num_instances = len(names)
         self.instance_category = jnp.arange(self.num_instances) % c
         self.episode_steps = config.eval.episode_steps if mode == "eval" else config.env.episode_steps
