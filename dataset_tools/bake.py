@@ -127,7 +127,8 @@ def point_parts(parts: dict) -> dict[str, np.ndarray]:
 
 def keep_out_points(parts: dict) -> np.ndarray:
     """[n, 3] functional openings the collision hulls should leave free (parts named ``*opening*``,
-    e.g. a mug's handle_opening_center): hull merges that would cover them come last."""
+    e.g. a mug's handle_opening_center): the free space in sight of them is kept out of the hulls
+    where the hull count allows (``collision.batchable_hulls``)."""
     points = [p for name, p in point_parts(parts).items() if "opening" in name]
     return np.stack(points) if points else np.zeros((0, 3))
 
@@ -198,7 +199,7 @@ def write_instance(
             started = time.perf_counter()
             raw = decompose(mesh, config.coacd, cache=cache_dir(), name=name)
             hulls = collision_step.batchable_hulls(
-                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull, keep_out
+                raw, config.collision.hulls_per_object, config.collision.vertices_per_hull, keep_out, mesh
             )
             collision_step.save_collision(tmp / "collision.npz", hulls)
             report = {

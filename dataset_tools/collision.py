@@ -5,7 +5,11 @@ MJX specialises convex collision per mesh shape, so every object must present hu
 a triangulated polytope with F = 2V - 4 faces and E = 3V - 6 edges, the same for every hull of every
 object. CoACD's hulls are brought to that form:
 
-- more than K hulls: merge the pair whose joint hull adds the least volume, repeatedly;
+- functional openings (keep-out points, e.g. a mug handle's hole): CoACD's hulls that cover the
+  opening's free space (:func:`opening_points`) are cut into pieces rebuilt from the solid they
+  hold until they cover none (:func:`open_pieces`); objects without keep-out points skip this;
+- more than K hulls: merge the pair whose joint hull covers the fewest opening points not yet
+  covered, then adds the least volume, repeatedly;
 - fewer than K: split the largest hull by a plane through its centroid, normal to its longest axis;
 - each hull to V vertices: too many, the corners of its polygons on the object's resting planes
   (flat faces of the object's hull under its centre of mass: where it stands or lies on a table),
@@ -16,13 +20,15 @@ object. CoACD's hulls are brought to that form:
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 
 import igl
 import numpy as np
 import trimesh
-from scipy.spatial import ConvexHull, QhullError, cKDTree
+from scipy import ndimage
+from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
 from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_open
@@ -46,37 +52,191 @@ def hull_volume(points: np.ndarray) -> float:
         return 0.0
 
 
-def _covers(points: np.ndarray, keep_out: np.ndarray) -> bool:
-    """True if the convex hull of ``points`` contains any of the ``keep_out`` points."""
-    if len(keep_out) == 0:
-        return False
-    eq = ConvexHull(points).equations
-    return bool(((keep_out @ eq[:, :3].T + eq[:, 3]) <= 0).all(axis=1).any())
+def _in_halfspaces(points: np.ndarray, equations: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+    """[n] bool: ``points`` on the inner side (within ``tolerance``) of every plane of a hull's
+    ``equations``; planes a few at a time, dropping the points already outside (most are)."""
+    inside = np.arange(len(points))
+    for start in range(0, len(equations), 32):
+        planes = equations[start : start + 32]
+        inside = inside[(points[inside] @ planes[:, :3].T + planes[:, 3] <= tolerance).all(axis=1)]
+    mask = np.zeros(len(points), bool)
+    mask[inside] = True
+    return mask
 
 
-def merge_to(hulls: list[np.ndarray], count: int, keep_out: np.ndarray | None = None) -> list[np.ndarray]:
-    """Merge hulls pairwise, cheapest added volume first, until ``count`` remain.
+def _hull_cover(points: np.ndarray, opening: np.ndarray) -> tuple[np.ndarray, float]:
+    """(which ``opening`` points the convex hull of ``points`` contains [m] bool, its volume);
+    (all False, 0) for a flat or too small point set."""
+    covered = np.zeros(len(opening), bool)
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError):
+        return covered, 0.0
+    box = np.flatnonzero(((opening >= points.min(axis=0)) & (opening <= points.max(axis=0))).all(axis=1))
+    covered[box] = _in_halfspaces(opening[box], hull.equations)
+    return covered, float(hull.volume)
 
-    A merge whose hull would cover a ``keep_out`` point (a functional opening such as a mug
-    handle's hole, where fingers must pass) is taken only when every remaining merge would.
+
+def _covered(points: np.ndarray, opening: np.ndarray) -> np.ndarray:
+    """[m] bool: which ``opening`` points the convex hull of ``points`` contains."""
+    return _hull_cover(points, opening)[0]
+
+
+def merge_to(hulls: list[np.ndarray], count: int, opening: np.ndarray | None = None) -> list[np.ndarray]:
+    """Merge hulls pairwise until ``count`` remain: first the merge that covers the fewest
+    ``opening`` points no hull covers yet (the free space of a functional opening such as a mug
+    handle's hole, where fingers must pass: :func:`opening_points`), then the least added volume.
     """
-    hulls = [np.asarray(h, float) for h in hulls]
-    keep_out = np.zeros((0, 3)) if keep_out is None else np.asarray(keep_out, float).reshape(-1, 3)
-    volumes = [hull_volume(h) for h in hulls]
-    while len(hulls) > count:
-        best, pair = (True, np.inf), (0, 1)
-        for i in range(len(hulls)):
-            for j in range(i + 1, len(hulls)):
-                joint = np.vstack([hulls[i], hulls[j]])
-                cost = (_covers(joint, keep_out), hull_volume(joint) - volumes[i] - volumes[j])
-                if cost < best:
-                    best, pair = cost, (i, j)
-        i, j = pair
-        merged = np.vstack([hulls[i], hulls[j]])
-        merged = merged[ConvexHull(merged).vertices]
-        hulls = [h for k, h in enumerate(hulls) if k not in pair] + [merged]
-        volumes = [v for k, v in enumerate(volumes) if k not in pair] + [hull_volume(merged)]
-    return hulls
+    pool = [np.asarray(h, float) for h in hulls]
+    opening = np.zeros((0, 3)) if opening is None else np.asarray(opening, float).reshape(-1, 3)
+    volumes = [hull_volume(h) for h in pool]
+    covered = np.zeros(len(opening), bool)
+    for h in pool:
+        covered |= _covered(h, opening)
+    alive = list(range(len(pool)))  # ascending: a merged hull joins the pool's end
+    joint: dict[tuple[int, int], tuple[np.ndarray, float]] = {}  # pair -> (opening it covers, added volume)
+    while len(alive) > count:
+        pairs = list(itertools.combinations(alive, 2))
+        for i, j in pairs:
+            if (i, j) not in joint:
+                cover, volume = _hull_cover(np.vstack([pool[i], pool[j]]), opening)
+                joint[i, j] = (cover, volume - volumes[i] - volumes[j])
+        i, j = min(pairs, key=lambda pair: (int((joint[pair][0] & ~covered).sum()), joint[pair][1]))
+        merged = np.vstack([pool[i], pool[j]])
+        pool.append(merged[ConvexHull(merged).vertices])
+        volumes.append(hull_volume(pool[-1]))
+        covered |= joint[i, j][0]
+        alive = [k for k in alive if k not in (i, j)] + [len(pool) - 1]
+    return [pool[k] for k in alive]
+
+
+# --------------------------------------------------------------------------- functional openings
+
+OPENING_CELLS = 48  # grid cells along the object's longest side for the openings' free space
+OPENING_CLEARANCE = 2.0  # cells: free space nearer the surface is not counted (a curved tube's sagitta)
+CUT_DEPTH = 3  # a hull covering an opening is cut at most this deep (into <= 8 pieces)
+CUT_QUANTILES = np.linspace(0.125, 0.875, 7)  # cut plane offsets along each normal, of the piece's points
+# cut plane normals besides the piece's principal axes: the 13 directions of a cube's face, edge
+# and corner centres
+CUT_NORMALS = np.array(
+    [[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, -1, 0], [1, 0, 1], [1, 0, -1], [0, 1, 1], [0, 1, -1],
+     [1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]], float,
+)  # fmt: skip
+CUT_NORMALS /= np.linalg.norm(CUT_NORMALS, axis=1, keepdims=True)
+
+
+def _solid_grid(mesh: trimesh.Trimesh, cells: int) -> tuple[np.ndarray, float, np.ndarray]:
+    """(lower corner [3], cell size, bool grid): cells whose centre is inside the mesh or that the
+    surface passes through (surface samples at half the cell size), so a wall thinner than a cell
+    still blocks."""
+    lo, hi = mesh.bounds
+    spacing = float((hi - lo).max()) / cells
+    lo = lo - spacing
+    shape = np.ceil((hi + spacing - lo) / spacing).astype(int)
+    centres = lo + (np.indices(shape).reshape(3, -1).T + 0.5) * spacing
+    solid = inside_mesh(centres, mesh).reshape(shape)
+    surface, _ = trimesh.sample.sample_surface(mesh, int(np.ceil(4 * mesh.area / spacing**2)), seed=0)
+    solid[tuple(np.clip(((surface - lo) // spacing).astype(int), 0, shape - 1).T)] = True
+    return lo, spacing, solid
+
+
+def opening_points(
+    mesh: trimesh.Trimesh,
+    keep_out: np.ndarray,
+    cells: int = OPENING_CELLS,
+    clearance: float = OPENING_CLEARANCE,
+) -> np.ndarray:
+    """[n, 3] the free space of the functional openings marked by ``keep_out`` points, which the
+    collision hulls should leave free: the keep-out points and the centres of the grid cells
+    (``cells`` along the longest side) that are outside the mesh, inside its convex hull, in line
+    of sight of a keep-out point (no solid cell on the segment) and at least ``clearance`` cells
+    from the surface.
+
+    For a handle that is its hole and the space beside it up to the object's convex hull: where
+    fingers pass. It is found from the mesh alone, whatever the object.
+    """
+    keep_out = np.asarray(keep_out, float).reshape(-1, 3)
+    if len(keep_out) == 0:
+        return keep_out
+    lo, spacing, solid = _solid_grid(mesh, cells)
+    shape = np.array(solid.shape)
+    depth = ndimage.distance_transform_edt(~solid).ravel()  # cells to the nearest solid cell
+    hull = mesh.vertices[ConvexHull(mesh.vertices).vertices]
+    index = np.flatnonzero(depth >= clearance)
+    centres = lo + (np.stack(np.unravel_index(index, shape), axis=1) + 0.5) * spacing
+    centres = centres[Delaunay(hull).find_simplex(centres) >= 0]
+    visible = np.zeros(len(centres), bool)
+    for start in keep_out:
+        for chunk in np.array_split(np.arange(len(centres)), max(1, len(centres) // 4096)):
+            ends = centres[chunk]
+            steps = int(np.ceil(np.linalg.norm(ends - start, axis=1).max() / (spacing / 2))) + 1
+            line = start + np.linspace(0, 1, steps)[None, :, None] * (ends - start)[:, None]
+            cell = np.clip(((line - lo) // spacing).astype(int), 0, shape - 1)
+            visible[chunk] |= ~solid[cell[..., 0], cell[..., 1], cell[..., 2]].any(axis=1)
+    return np.vstack([keep_out, centres[visible]])
+
+
+def _cut(points: np.ndarray, normal: np.ndarray, offset: float, band: float) -> tuple[np.ndarray, np.ndarray]:
+    """The points on each side of a plane; points within ``band`` of it, projected onto it, join
+    both sides so that the two pieces meet at the plane."""
+    side = points @ normal - offset
+    near = points[np.abs(side) < band] - np.outer(side[np.abs(side) < band], normal)
+    return np.vstack([points[side > 0], near]), np.vstack([points[side < 0], near])
+
+
+def _best_cut(points: np.ndarray, opening: np.ndarray, band: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The cut of a piece (its solid's points) into two whose hulls cover the fewest ``opening``
+    points, then the least volume; planes normal to the piece's principal axes and ``CUT_NORMALS``,
+    at ``CUT_QUANTILES`` of the points along the normal. None when no cut covers fewer than the
+    piece's own hull."""
+    _, _, axes = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    best, result = (int(_covered(points, opening).sum()), -np.inf), None  # only a cut covering fewer
+    for normal in np.vstack([axes, CUT_NORMALS]):
+        for offset in np.quantile(points @ normal, CUT_QUANTILES):
+            a, b = _cut(points, normal, float(offset), band)
+            (cover_a, volume_a), (cover_b, volume_b) = _hull_cover(a, opening), _hull_cover(b, opening)
+            if min(volume_a, volume_b) <= 0:
+                continue
+            score = (int((cover_a | cover_b).sum()), volume_a + volume_b)
+            if score < best:
+                best, result = score, (a, b)
+    return result
+
+
+def open_pieces(
+    hulls: list[np.ndarray], opening: np.ndarray, mesh: trimesh.Trimesh,
+    cells: int = OPENING_CELLS, depth: int = CUT_DEPTH,
+) -> list[np.ndarray]:  # fmt: skip
+    """Cut the hulls that cover ``opening`` points until they cover none (or ``depth`` cuts deep).
+
+    A convex piece of a curved part (a CoACD piece holding a handle's arm and bar) fills the
+    opening between them; cutting its hull by a plane would keep that fill. So each such piece is
+    rebuilt from the solid it holds, its hull's vertices and the mesh's vertices and surface
+    samples (about a grid cell apart, ``cells`` along the longest side) inside its hull, and each
+    cut piece is the hull of its side's points (those within half a cell of the plane join both
+    sides, projected onto it, so that the pieces meet). Hulls that cover no opening point are
+    returned as they were.
+    """
+    opening = np.asarray(opening, float).reshape(-1, 3)
+    spacing = float(np.ptp(mesh.bounds, axis=0).max()) / cells
+    samples, _ = trimesh.sample.sample_surface(mesh, int(np.ceil(mesh.area / spacing**2)), seed=0)
+    surface = np.vstack([np.asarray(mesh.vertices, float), samples])
+    out = []
+    for hull in hulls:
+        hull = np.asarray(hull, float)
+        if not _covered(hull, opening).any():
+            out.append(hull)
+            continue
+        tolerance = 1e-3 * float(np.ptp(hull, axis=0).max())
+        pieces = [np.vstack([hull, surface[_in_halfspaces(surface, ConvexHull(hull).equations, tolerance)]])]
+        for _ in range(depth):
+            cut = []
+            for piece in pieces:
+                inside = opening[_covered(piece, opening)]
+                cut.extend((_best_cut(piece, inside, spacing / 2) if len(inside) else None) or [piece])
+            pieces = cut
+        out.extend(piece[ConvexHull(piece).vertices] for piece in pieces)
+    return out
 
 
 def split_hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -293,14 +453,24 @@ def to_fixed_vertices(
 
 
 def batchable_hulls(
-    hulls: list[np.ndarray], hulls_per_object: int, vertices_per_hull: int, keep_out: np.ndarray | None = None
-) -> np.ndarray:
-    """CoACD's hulls -> float32 [K, V, 3] (see the module docstring); ``keep_out``: see ``merge_to``."""
+    hulls: list[np.ndarray], hulls_per_object: int, vertices_per_hull: int,
+    keep_out: np.ndarray | None = None, mesh: trimesh.Trimesh | None = None,
+) -> np.ndarray:  # fmt: skip
+    """CoACD's hulls -> float32 [K, V, 3] (see the module docstring). ``keep_out`` points mark
+    functional openings of ``mesh`` (needed with them) that the hulls keep free where they can:
+    hulls covering an opening's free space are cut (:func:`open_pieces`) and merges that cover it
+    come last (:func:`merge_to`). Without keep-out points the mesh is not used."""
     hulls = [h for h in hulls if len(h) >= 4 and hull_volume(h) > 0]
     if not hulls:
         raise DatasetError("no hull with volume to build collision shapes from")
     planes = resting_planes(hulls)
-    hulls = merge_to(hulls, hulls_per_object, keep_out)
+    opening = np.zeros((0, 3))
+    if keep_out is not None and len(keep_out):
+        if mesh is None:
+            raise ValueError("keep-out points need the mesh their opening is found in")
+        opening = opening_points(mesh, keep_out)
+        hulls = open_pieces(hulls, opening, mesh)
+    hulls = merge_to(hulls, hulls_per_object, opening)
     hulls = split_to(hulls, hulls_per_object)
     hulls = sorted(hulls, key=lambda h: tuple(np.round(h.mean(0), 6)))  # stable order, independent of CoACD's
     return np.stack(

@@ -16,6 +16,8 @@ from fcg.dataset_tools.collision import (
     general_position_margin,
     max_volume_indices,
     merge_to,
+    open_pieces,
+    opening_points,
     resting_planes,
     split_hull,
     to_fixed_vertices,
@@ -110,9 +112,9 @@ def test_merge_takes_the_cheapest_pair():
     np.testing.assert_allclose(extents, [0.04, 0.08], atol=1e-9)
 
 
-def test_merge_leaves_a_keep_out_point_free_while_it_can():
+def test_merge_leaves_an_opening_point_free_while_it_can():
     """A ring of 4 bars around a hole plus a block: the cheapest merges close the ring's hole; with
-    the hole's centre as keep-out point the block is merged into a bar instead."""
+    the hole's centre as an opening point the block is merged into a bar instead."""
     bars = [
         trimesh.creation.box((0.1, 0.02, 0.02)).vertices + [0, 0.04, 0],
         trimesh.creation.box((0.1, 0.02, 0.02)).vertices + [0, -0.04, 0],
@@ -124,10 +126,100 @@ def test_merge_leaves_a_keep_out_point_free_while_it_can():
     from fcg.dataset_tools.collision import inside_hulls
 
     assert inside_hulls(hole, merge_to(bars, 4))[0]
-    kept = merge_to(bars, 4, keep_out=hole)
+    kept = merge_to(bars, 4, opening=hole)
     assert not inside_hulls(hole, kept)[0]
     # when every merge covers it, the merge still happens (the count is a hard requirement)
-    assert len(merge_to(bars[:4], 1, keep_out=hole)) == 1
+    assert len(merge_to(bars[:4], 1, opening=hole)) == 1
+
+
+def _box(lo, hi) -> trimesh.Trimesh:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return trimesh.creation.box(hi - lo).apply_translation((hi + lo) / 2)
+
+
+def _d_handle_object():
+    """A block (6 x 6 x 10 cm) with a D handle at -x: two arms and a bar (1.2 cm thick, 1.6 cm
+    wide) round a 2.8 x 6 cm hole centred at (-4.4, 0, 0) cm. Returns the mesh, its parts (body,
+    upper arm, bar, lower arm) and the hole's centre."""
+    parts = [
+        _box([-0.03, -0.03, -0.05], [0.03, 0.03, 0.05]),
+        _box([-0.07, -0.008, 0.03], [-0.025, 0.008, 0.042]),
+        _box([-0.07, -0.008, -0.042], [-0.058, 0.008, 0.042]),
+        _box([-0.07, -0.008, -0.042], [-0.025, 0.008, -0.03]),
+    ]
+    return trimesh.boolean.union(parts), parts, np.array([[-0.044, 0.0, 0.0]])
+
+
+def _covered_fraction(hulls, points) -> float:
+    from fcg.dataset_tools.collision import inside_hulls
+
+    return float(inside_hulls(points, np.asarray(hulls)).mean())
+
+
+def test_opening_points_are_free_in_sight_and_within_the_hull():
+    """The hole of a D handle and the space beside it: outside the mesh, inside its convex hull,
+    nothing behind the block (out of sight of the keep-out point), the keep-out point itself."""
+    from fcg.dataset_tools.collision import inside_mesh
+
+    mesh, _, centre = _d_handle_object()
+    points = opening_points(mesh, centre, cells=24)
+    assert np.array_equal(points[0], centre[0]) and len(points) > 100
+    assert not inside_mesh(points, mesh).any()
+    equations = ConvexHull(mesh.vertices).equations
+    assert (points @ equations[:, :3].T + equations[:, 3] <= 1e-9).all()
+    assert (points[:, 0] < -0.03).all()  # the body's far side (x > -3 cm) is behind the block
+    in_hole = (np.abs(points[:, 1]) < 0.008) & (np.abs(points[:, 2]) < 0.03)
+    assert in_hole.sum() > 10 and (points[in_hole, 0] > -0.058).all()
+    assert len(opening_points(mesh, np.zeros((0, 3)))) == 0
+
+
+def test_opening_points_do_not_see_through_a_wall_into_a_cavity():
+    mug = _mug_like()
+    points = opening_points(mug, np.array([[-0.055, 0.0, 0.0]]), cells=32)
+    assert len(points) > 20
+    assert not (np.linalg.norm(points[:, :2], axis=1) < 0.038).any()  # nothing inside the cup
+
+
+@pytest.mark.parametrize("shape", ["one piece", "two L pieces"])
+def test_a_d_handle_keeps_its_hole_open_at_four_hulls(shape):
+    """CoACD-like pieces whose hulls fill the hole (the whole handle in one, or an upper and a
+    lower L of arm + half bar) are cut and merged so that the hole stays free at K = 4 (body,
+    arms, bar), while the hulls still cover the object."""
+    mesh, (body, upper, bar, lower), centre = _d_handle_object()
+    if shape == "one piece":
+        handle = [np.vstack([upper.vertices, bar.vertices, lower.vertices])]
+    else:
+        top, bottom = bar.vertices.copy(), bar.vertices.copy()
+        top[:, 2], bottom[:, 2] = np.maximum(top[:, 2], 0.0), np.minimum(bottom[:, 2], 0.0)
+        handle = [np.vstack([upper.vertices, top]), np.vstack([lower.vertices, bottom])]
+    raw = [body.vertices] + handle
+    opening = opening_points(mesh, centre)
+    assert _covered_fraction(batchable_hulls(raw, 4, 16), opening) > 0.1  # what the rule is for
+    hulls = batchable_hulls(raw, 4, 16, keep_out=centre, mesh=mesh)
+    assert check_batchable(hulls, 4, 16) == []
+    assert _covered_fraction(hulls, opening) < 0.02  # measured 0.6-1 %: within 5 mm of the walls
+    core = (np.abs(opening[:, 0] + 0.044) < 0.008) & (np.abs(opening[:, 2]) < 0.024)  # 6 mm off the walls
+    assert core.sum() > 50 and _covered_fraction(hulls, opening[core]) == 0.0
+    report = fidelity(mesh, hulls, samples=50_000)
+    assert report["volume_iou"] > 0.95 and report["mesh_to_hulls_p95_m"] < 3e-3  # measured 0.97, 2.2 mm
+
+
+def test_pieces_clear_of_the_opening_are_kept_as_they_are():
+    mesh, (body, upper, bar, lower), centre = _d_handle_object()
+    opening = opening_points(mesh, centre, cells=24)
+    raw = [body.vertices, upper.vertices, bar.vertices, lower.vertices]
+    out = open_pieces(raw, opening, mesh, cells=24)
+    assert len(out) == 4 and all(a is b or np.array_equal(a, b) for a, b in zip(out, raw, strict=True))
+
+
+def test_without_keep_out_points_the_hulls_ignore_the_mesh():
+    """Objects without a functional opening get exactly the hulls they got before the rule."""
+    mesh, (body, upper, bar, lower), _ = _d_handle_object()
+    raw = [body.vertices, np.vstack([upper.vertices, bar.vertices, lower.vertices])]
+    plain = batchable_hulls(raw, 4, 16)
+    assert np.array_equal(batchable_hulls(raw, 4, 16, keep_out=np.zeros((0, 3)), mesh=mesh), plain)
+    with pytest.raises(ValueError, match="need the mesh"):
+        batchable_hulls(raw, 4, 16, keep_out=np.zeros((1, 3)))
 
 
 def test_split_through_the_centroid_across_the_longest_axis():
