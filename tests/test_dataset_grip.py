@@ -108,14 +108,11 @@ def test_object_frame_errors_follow_the_object(scene):
     assert quat_mul(o_quat, quat_conj(o_quat))[0] == pytest.approx(1.0)
 
 
-_NOT_YET = pytest.mark.xfail(
-    strict=True, raises=AssertionError, reason="measured: instance 0 does not pass yet (docs/dataset.md)"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("category", ["drill", "spray_bottle", pytest.param("mug", marks=_NOT_YET)])
-def test_default_generator_grasp_holds_and_is_reached(category):
+@pytest.mark.parametrize("category", ["drill", "spray_bottle", "mug"])
+def test_default_generator_grasp_holds_and_is_reached(category, tmp_path):
+    """Instance 0 as the bake makes it: the stored mesh, CoACD, the hulls with its keep-out points."""
+    from fcg.dataset_tools.bake import export_obj, keep_out_points, read_visual
     from fcg.dataset_tools.collision import batchable_hulls
     from fcg.dataset_tools.decompose import decompose
     from fcg.dataset_tools.generators import generate
@@ -123,10 +120,13 @@ def test_default_generator_grasp_holds_and_is_reached(category):
 
     cfg = Config()
     obj = generate(category, 0, 0)
-    raw = decompose(obj.mesh, cfg.dataset.coacd)
+    (tmp_path / "visual.obj").write_bytes(export_obj(obj.mesh))
+    mesh = read_visual(tmp_path / "visual.obj")
+    raw = decompose(mesh, cfg.dataset.coacd)
     hulls = batchable_hulls(
-        raw, cfg.dataset.collision.hulls_per_object, cfg.dataset.collision.vertices_per_hull
-    )
+        raw, cfg.dataset.collision.hulls_per_object, cfg.dataset.collision.vertices_per_hull,
+        keep_out_points(obj.parts), mesh,
+    )  # fmt: skip
     _, report = checked_grasps(obj, hulls, cfg)
     assert report["ok"], report
 
