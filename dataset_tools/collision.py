@@ -8,8 +8,8 @@ object. CoACD's hulls are brought to that form:
 - functional openings (keep-out points, e.g. a mug handle's hole): CoACD's hulls that cover the
   opening's free space (:func:`opening_points`) are cut into pieces rebuilt from the solid they
   hold until they cover none (:func:`open_pieces`); objects without keep-out points skip this;
-- more than K hulls: merge the pair whose joint hull covers the fewest opening points not yet
-  covered, then adds the least volume, repeatedly;
+- more than K hulls: merge the pair whose joint hull adds the least volume, opening space it
+  newly covers counted ``OPENING_WEIGHT`` times, repeatedly;
 - fewer than K: split the largest hull by a plane through its centroid, normal to its longest axis;
 - each hull to V vertices: too many, the corners of its polygons on the object's resting planes
   (flat faces of the object's hull under its centre of mass: where it stands or lies on a table),
@@ -82,10 +82,20 @@ def _covered(points: np.ndarray, opening: np.ndarray) -> np.ndarray:
     return _hull_cover(points, opening)[0]
 
 
-def merge_to(hulls: list[np.ndarray], count: int, opening: np.ndarray | None = None) -> list[np.ndarray]:
-    """Merge hulls pairwise until ``count`` remain: first the merge that covers the fewest
-    ``opening`` points no hull covers yet (the free space of a functional opening such as a mug
-    handle's hole, where fingers must pass: :func:`opening_points`), then the least added volume.
+def _merge_cost(newly_covered: int, added_volume: float, point_volume: float) -> tuple[float, float]:
+    if np.isinf(point_volume):
+        return float(newly_covered), added_volume
+    return 0.0, added_volume + point_volume * newly_covered
+
+
+def merge_to(
+    hulls: list[np.ndarray], count: int, opening: np.ndarray | None = None, point_volume: float = np.inf
+) -> list[np.ndarray]:
+    """Merge hulls pairwise until ``count`` remain, the cheapest first: the added volume plus
+    ``point_volume`` (m^3) for each ``opening`` point no hull covered yet (the free space of a
+    functional opening such as a mug handle's hole, where fingers must pass: :func:`opening_points`).
+    ``point_volume`` inf: the merge that covers the fewest such points first, then the least added
+    volume.
     """
     pool = [np.asarray(h, float) for h in hulls]
     opening = np.zeros((0, 3)) if opening is None else np.asarray(opening, float).reshape(-1, 3)
@@ -101,7 +111,8 @@ def merge_to(hulls: list[np.ndarray], count: int, opening: np.ndarray | None = N
             if (i, j) not in joint:
                 cover, volume = _hull_cover(np.vstack([pool[i], pool[j]]), opening)
                 joint[i, j] = (cover, volume - volumes[i] - volumes[j])
-        i, j = min(pairs, key=lambda pair: (int((joint[pair][0] & ~covered).sum()), joint[pair][1]))
+        newly = {pair: int((joint[pair][0] & ~covered).sum()) for pair in pairs}
+        i, j = min(pairs, key=lambda pair: _merge_cost(newly[pair], joint[pair][1], point_volume))
         merged = np.vstack([pool[i], pool[j]])
         pool.append(merged[ConvexHull(merged).vertices])
         volumes.append(hull_volume(pool[-1]))
@@ -114,6 +125,11 @@ def merge_to(hulls: list[np.ndarray], count: int, opening: np.ndarray | None = N
 
 OPENING_CELLS = 48  # grid cells along the object's longest side for the openings' free space
 OPENING_CLEARANCE = 2.0  # cells: free space nearer the surface is not counted (a curved tube's sagitta)
+# A merge pays this much added hull volume per unit of opening volume it blocks (a cell per point):
+# blocking 1 cm^3 of a handle's hole costs as much as 100 cm^3 more hull. Measured (docs/dataset.md):
+# at K = 4 the merges are those of "fewest opening points first" on the default mugs; at K = 6 and 8
+# the real mug keeps its IoU (0.19, 0.37) where "fewest first" filled its cavity (0.14).
+OPENING_WEIGHT = 100.0
 CUT_DEPTH = 3  # a hull covering an opening is cut at most this deep (into <= 8 pieces)
 CUT_QUANTILES = np.linspace(0.125, 0.875, 7)  # cut plane offsets along each normal, of the piece's points
 # cut plane normals besides the piece's principal axes: the 13 directions of a cube's face, edge
@@ -458,8 +474,9 @@ def batchable_hulls(
 ) -> np.ndarray:  # fmt: skip
     """CoACD's hulls -> float32 [K, V, 3] (see the module docstring). ``keep_out`` points mark
     functional openings of ``mesh`` (needed with them) that the hulls keep free where they can:
-    hulls covering an opening's free space are cut (:func:`open_pieces`) and merges that cover it
-    come last (:func:`merge_to`). Without keep-out points the mesh is not used."""
+    hulls covering an opening's free space are cut (:func:`open_pieces`) and merges pay
+    ``OPENING_WEIGHT`` times the opening volume they cover (:func:`merge_to`). Without keep-out
+    points the mesh is not used."""
     hulls = [h for h in hulls if len(h) >= 4 and hull_volume(h) > 0]
     if not hulls:
         raise DatasetError("no hull with volume to build collision shapes from")
@@ -470,7 +487,8 @@ def batchable_hulls(
             raise ValueError("keep-out points need the mesh their opening is found in")
         opening = opening_points(mesh, keep_out)
         hulls = open_pieces(hulls, opening, mesh)
-    hulls = merge_to(hulls, hulls_per_object, opening)
+    cell = float(np.ptp(mesh.bounds, axis=0).max()) / OPENING_CELLS if len(opening) else 0.0
+    hulls = merge_to(hulls, hulls_per_object, opening, OPENING_WEIGHT * cell**3)
     hulls = split_to(hulls, hulls_per_object)
     hulls = sorted(hulls, key=lambda h: tuple(np.round(h.mean(0), 6)))  # stable order, independent of CoACD's
     return np.stack(

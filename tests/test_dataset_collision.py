@@ -130,6 +130,10 @@ def test_merge_leaves_an_opening_point_free_while_it_can():
     assert not inside_hulls(hole, kept)[0]
     # when every merge covers it, the merge still happens (the count is a hard requirement)
     assert len(merge_to(bars[:4], 1, opening=hole)) == 1
+    # priced: the point is covered when it costs less than the extra volume of keeping it free
+    # (the merges here add 5e-5 to 3e-4 m^3), kept free when it costs more
+    assert inside_hulls(hole, merge_to(bars, 4, opening=hole, point_volume=1e-6))[0]
+    assert not inside_hulls(hole, merge_to(bars, 4, opening=hole, point_volume=1e-3))[0]
 
 
 def _box(lo, hi) -> trimesh.Trimesh:
