@@ -127,7 +127,7 @@ OPENING_CELLS = 48  # grid cells along the object's longest side for the opening
 OPENING_CLEARANCE = 2.0  # cells: free space nearer the surface is not counted (a curved tube's sagitta)
 # A merge pays this much added hull volume per unit of opening volume it blocks (a cell per point):
 # blocking 1 cm^3 of a handle's hole costs as much as 100 cm^3 more hull. Measured (docs/dataset.md):
-# at K = 4 the merges are those of "fewest opening points first" on the default mugs; at K = 6 and 8
+# at K = 4 the hulls of "fewest opening points first" on 11 of the 13 default mugs; at K = 6 and 8
 # the real mug keeps its IoU (0.19, 0.37) where "fewest first" filled its cavity (0.14).
 OPENING_WEIGHT = 100.0
 CUT_DEPTH = 3  # a hull covering an opening is cut at most this deep (into <= 8 pieces)
@@ -182,7 +182,7 @@ def opening_points(
     centres = lo + (np.stack(np.unravel_index(index, shape), axis=1) + 0.5) * spacing
     centres = centres[Delaunay(hull).find_simplex(centres) >= 0]
     visible = np.zeros(len(centres), bool)
-    for start in keep_out:
+    for start in keep_out if len(centres) else ():  # a convex solid has no free space in its hull
         for chunk in np.array_split(np.arange(len(centres)), max(1, len(centres) // 4096)):
             ends = centres[chunk]
             steps = int(np.ceil(np.linalg.norm(ends - start, axis=1).max() / (spacing / 2))) + 1

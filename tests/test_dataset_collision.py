@@ -216,6 +216,17 @@ def test_pieces_clear_of_the_opening_are_kept_as_they_are():
     assert len(out) == 4 and all(a is b or np.array_equal(a, b) for a, b in zip(out, raw, strict=True))
 
 
+def test_a_keep_out_point_in_a_convex_solid_opens_nothing():
+    """A box has no free space inside its hull: only the point itself, which the box keeps covering."""
+    box = trimesh.creation.box((0.1, 0.06, 0.04))
+    centre = np.zeros((1, 3))
+    np.testing.assert_array_equal(opening_points(box, centre), centre)
+    raw = [box.vertices]
+    np.testing.assert_array_equal(
+        batchable_hulls(raw, 2, 16, keep_out=centre, mesh=box), batchable_hulls(raw, 2, 16)
+    )
+
+
 def test_without_keep_out_points_the_hulls_ignore_the_mesh():
     """Objects without a functional opening get exactly the hulls they got before the rule."""
     mesh, (body, upper, bar, lower), _ = _d_handle_object()
