@@ -241,10 +241,10 @@ def constraint_reach(constraint):
     return _first_episodes(env, reset, step, "reach", lambda s: grasp_approach_action(env, s))
 
 
-MUG_GRASP = pytest.mark.xfail(strict=True, reason=(
-    "the smoke bake's mug grasp is not reached (the index closing into the handle pushes mug and "
-    "hand: index tip >= 25 mm off in MJX; the bake's CPU reach test 8 mm off, 4 mm push) and does "
-    "not lift the mug (0 of the bake's 24 candidates held; 1 mm in MJX); docs/env.md 'Scripted lift'"))  # fmt: skip
+MUG_LIFT = pytest.mark.xfail(strict=True, reason=(
+    "the smoke bake's mug is reached and its grasp passes the CPU grip check (lifted 86 mm, index "
+    "16 mm) since the handle opening is kept free in the hulls, but the scripted lift (fingers "
+    "closed to their limits) never raises it 15 cm in MJX; docs/env.md 'Scripted lift'"))  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -255,7 +255,7 @@ MUG_GRASP = pytest.mark.xfail(strict=True, reason=(
             "the grasp's squeeze turns the bottle in the hand once the table no longer carries it: at "
             "15 cm up D_hr 0.32-0.94 rad, index tip 15-42 mm off (r_T: 0.15 rad, 1 cm); 8 other closing "
             "and lifting schedules: >= 0.21 rad or dropped; docs/env.md 'Scripted lift'"))),
-        pytest.param("mug", marks=MUG_GRASP),
+        pytest.param("mug", marks=MUG_LIFT),
     ],
 )  # fmt: skip
 def test_scripted_lift_reaches_constraint_target_of_the_lift_stage(constraint_lift, category):
@@ -265,7 +265,7 @@ def test_scripted_lift_reaches_constraint_target_of_the_lift_stage(constraint_li
     assert success, f"{category}: no r_T (ended at step {ended}; D_ip, D_hr at 15 cm up: {at_lift})"
 
 
-@pytest.mark.parametrize("category", ["drill", "spray_bottle", pytest.param("mug", marks=MUG_GRASP)])
+@pytest.mark.parametrize("category", ["drill", "spray_bottle", "mug"])
 def test_scripted_approach_reaches_constraint_target_of_the_reach_stage(constraint_reach, category):
     """Without lifting in the success criterion the approach alone ends the episode on r_T."""
     success, ended, _ = constraint_reach[category]
