@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -31,3 +32,10 @@ def resolve_dataset(name_or_path: str) -> Path:
     if (candidate / "manifest.json").exists():
         return candidate
     return dataset_root(DatasetConfig(name=name_or_path))
+
+
+def dataset_hash(root: str | Path) -> str:
+    """First 16 hex digits of the SHA-256 of the dataset's ``manifest.json`` ('' without one): what
+    a run, an export and a recording name as the dataset they used."""
+    manifest = Path(root) / "manifest.json"
+    return hashlib.sha256(manifest.read_bytes()).hexdigest()[:16] if manifest.is_file() else ""

@@ -92,7 +92,31 @@ def test_eval_refuses_a_dataset_other_than_the_trained_one(tmp_path):
     )
     with pytest.raises(RunError, match="trained on dataset 0123456789abcdef"):
         check_dataset(run, config)
-    from fcg.evaluate.rollouts import dataset_hash
+    from fcg.dataset_tools.paths import dataset_hash
 
     run.update_meta(dataset_hash=dataset_hash(dataset))
     check_dataset(run, config)  # the same manifest: accepted
+
+
+def test_export_names_the_dataset_the_run_recorded_not_todays(tmp_path):
+    """A run records its dataset's hash when it trains; exporting it after a re-bake keeps that hash
+    (the dataset on disk now is not the one the policy learned on), unless --dataset names one."""
+    import jax
+
+    from fcg.dataset_tools.paths import dataset_hash
+    from fcg.train import ppo
+    from fcg.train.checkpoint import save_checkpoint
+
+    dataset = tmp_path / "data"
+    dataset.mkdir()
+    (dataset / "manifest.json").write_text('{"objects": 2}')
+    config = load_config("smoke", [f"dataset.root={dataset}"])
+    run = Registry(tmp_path / "runs").create(
+        config, name="p", extra_meta={"dataset_hash": "0123456789abcdef"}
+    )
+    state = ppo.init_train_state(jax.random.PRNGKey(0), 5, 6, 11, config.ppo)
+    save_checkpoint(run.checkpoints, jax.device_get(state), {"env_steps": 64, "run_id": run.id}, 1)
+    out = Registry(tmp_path / "out")
+    assert export_policy(run, out, "recorded").meta()["dataset_hash"] == "0123456789abcdef"
+    named = export_policy(run, out, "named", dataset=dataset).meta()["dataset_hash"]
+    assert named == dataset_hash(dataset) != "0123456789abcdef"

@@ -11,10 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from fcg.config import Config
-from fcg.dataset_tools.paths import dataset_root
+from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import RunError
 from fcg.evaluate.protocol import run_attempts
-from fcg.evaluate.rollouts import dataset_hash, write_rollouts
+from fcg.evaluate.rollouts import write_rollouts
 from fcg.evaluate.table import split_results, write_results
 from fcg.runs.registry import Registry, Run
 from fcg.train import ppo

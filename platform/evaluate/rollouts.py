@@ -1,7 +1,7 @@
 """Evaluation attempts to MCAP (``<run>/rollouts/eval_<split>_<k>.mcap``) for ``fcg view``.
 
-The protocol traces the first slots of its first batch (``Attempts.trace``, one distinct object
-each since slot ``i`` holds instance ``i % num_instances``); each becomes one file with that
+The protocol traces a few slots of its first batch (``Attempts.trace``, distinct objects spread
+over the env's list, since slot ``i`` holds instance ``i % num_instances``); each becomes one file with that
 instance's scene. Frame ``t`` shows the state in which action ``t`` was taken, with the reward and
 flags that action earned: the env auto-resets a finished episode inside its step, so the state
 after the last action is not kept and the last frame is the one before it.
@@ -9,18 +9,11 @@ after the last action is not kept and the last frame is the one before it.
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 
 from fcg.errors import RecordingError
-
-
-def dataset_hash(root: str | Path) -> str:
-    """First 16 hex digits of the SHA-256 of the dataset's ``manifest.json`` ('' without one)."""
-    manifest = Path(root) / "manifest.json"
-    return hashlib.sha256(manifest.read_bytes()).hexdigest()[:16] if manifest.is_file() else ""
 
 
 def _target(trace: dict, t: int, k: int, representation: str) -> dict:

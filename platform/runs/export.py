@@ -19,9 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fcg.dataset_tools.paths import dataset_root
+from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import RunError
-from fcg.evaluate.rollouts import dataset_hash
 from fcg.runs.registry import Registry, Run, now_iso
 from fcg.train.checkpoint import CheckpointError, list_checkpoints
 from fcg.utils.atomic import atomic_open
@@ -56,21 +55,24 @@ def export_policy(
 ) -> Run:
     """Export ``run``'s newest (or the given) checkpoint as a new run named ``name`` in ``registry``.
 
-    ``dataset`` is the folder the policy was trained on (default: the run's ``dataset.root``); its
-    manifest hash goes into the export's meta (the toy env uses no dataset)."""
+    ``dataset`` is the folder the policy was trained on (default: the hash the run recorded when it
+    trained, else the run's ``dataset.root``); its manifest hash goes into the export's meta (the
+    toy env uses no dataset)."""
     checkpoints = list_checkpoints(run.checkpoints)
     checkpoint = checkpoint or (checkpoints[-1] if checkpoints else None)
     if checkpoint is None:
         raise RunError(f"{run.checkpoints}: the run has no checkpoint to export")
     config = run.config()
+    source_meta = run.meta()
     trained_on = Path(dataset) if dataset else dataset_root(config.dataset)
-    digest = dataset_hash(trained_on) if config.env.kind == "mjx" else None  # the toy env has none
+    digest = None  # the toy env has none
+    if config.env.kind == "mjx":
+        digest = (not dataset and source_meta.get("dataset_hash")) or dataset_hash(trained_on)
     if digest == "":
         raise RunError(
             f"{trained_on / 'manifest.json'}: missing, so the policy's dataset cannot be identified "
             "(pass --dataset FOLDER: the baked dataset the run trained on)"
         )
-    source_meta = run.meta()
     config.dataset.root = None
     export = registry.create(
         config,

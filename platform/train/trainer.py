@@ -21,6 +21,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from fcg.config import CATEGORIES, Config
+from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import ConfigError, FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
@@ -208,7 +209,14 @@ def train(
         raise ConfigError(f"{exc} (all local devices by default: choose a count with --devices)") from None
     enable_compilation_cache(run.path.parent)
     env = make_env(config, "train")
-    run.update_meta(device=device_description(), devices=mesh.size)
+    data_hash = dataset_hash(dataset_root(config.dataset)) if config.env.kind == "mjx" else None
+    trained_on = run.meta().get("dataset_hash")
+    if resume and trained_on and data_hash != trained_on:
+        console.print(
+            f"[yellow]warning: {dataset_root(config.dataset)} has hash {data_hash}, the run trained on "
+            f"{trained_on} until now: it continues on the changed dataset[/yellow]"
+        )
+    run.update_meta(device=device_description(), devices=mesh.size, dataset_hash=data_hash)
     steps_per_update = cfg.num_envs * cfg.rollout_steps
     total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
     seed_key = jax.random.PRNGKey(config.seed)
