@@ -299,5 +299,7 @@ def test_twenty_kills_of_a_real_env_run_then_resume_to_the_end(tmp_path, smoke_d
     moments = ["after-checkpoint", "random", "checkpoint-write"] * 7
     seed = int(time.time())
     print(f"seed {seed}")
-    log = kill_and_resume(tmp_path, moments[:20], 6400, seed=seed, task=task)
+    # 16,000 steps (1,000 updates): enough that no process before the last reaches the end; with 6,400
+    # the 20th process once resumed at update 391/400 and finished before its kill (13 Dec, ~190 steps/s)
+    log = kill_and_resume(tmp_path, moments[:20], 16_000, seed=seed, task=task)
     _report(log, tmp_path)
