@@ -8,11 +8,13 @@ import pytest
 
 from fcg.cli import main
 from fcg.config import load_config
+from fcg.dataset_tools.paths import dataset_hash
 from fcg.errors import RunError
 from fcg.evaluate.evaluate import check_dataset, deterministic_policy, eval_env, load_policy_state
 from fcg.runs.export import export_policy
 from fcg.runs.registry import Registry
-from fcg.train.checkpoint import list_checkpoints
+from fcg.train import ppo
+from fcg.train.checkpoint import list_checkpoints, save_checkpoint
 from fcg.train.trainer import train
 
 
@@ -82,18 +84,21 @@ def test_export_without_checkpoint_or_dataset_is_a_clear_error(tmp_path):
         export_policy(run, Registry(tmp_path), "x")
 
 
-def test_eval_refuses_a_dataset_other_than_the_trained_one(tmp_path):
+def _run_trained_on(tmp_path, recorded_hash: str):
+    """A smoke-config run over a one-file dataset under tmp whose meta says it trained on
+    ``recorded_hash``: (dataset folder, config, run)."""
     dataset = tmp_path / "data"
     dataset.mkdir()
     (dataset / "manifest.json").write_text('{"objects": 1}')
     config = load_config("smoke", [f"dataset.root={dataset}"])
-    run = Registry(tmp_path / "runs").create(
-        config, name="p", extra_meta={"dataset_hash": "0123456789abcdef"}
-    )
+    run = Registry(tmp_path / "runs").create(config, name="p", extra_meta={"dataset_hash": recorded_hash})
+    return dataset, config, run
+
+
+def test_eval_refuses_a_dataset_other_than_the_trained_one(tmp_path):
+    dataset, config, run = _run_trained_on(tmp_path, "0123456789abcdef")
     with pytest.raises(RunError, match="trained on dataset 0123456789abcdef"):
         check_dataset(run, config)
-    from fcg.dataset_tools.paths import dataset_hash
-
     run.update_meta(dataset_hash=dataset_hash(dataset))
     check_dataset(run, config)  # the same manifest: accepted
 
@@ -101,19 +106,7 @@ def test_eval_refuses_a_dataset_other_than_the_trained_one(tmp_path):
 def test_export_names_the_dataset_the_run_recorded_not_todays(tmp_path):
     """A run records its dataset's hash when it trains; exporting it after a re-bake keeps that hash
     (the dataset on disk now is not the one the policy learned on), unless --dataset names one."""
-    import jax
-
-    from fcg.dataset_tools.paths import dataset_hash
-    from fcg.train import ppo
-    from fcg.train.checkpoint import save_checkpoint
-
-    dataset = tmp_path / "data"
-    dataset.mkdir()
-    (dataset / "manifest.json").write_text('{"objects": 2}')
-    config = load_config("smoke", [f"dataset.root={dataset}"])
-    run = Registry(tmp_path / "runs").create(
-        config, name="p", extra_meta={"dataset_hash": "0123456789abcdef"}
-    )
+    dataset, config, run = _run_trained_on(tmp_path, "0123456789abcdef")
     state = ppo.init_train_state(jax.random.PRNGKey(0), 5, 6, 11, config.ppo)
     save_checkpoint(run.checkpoints, jax.device_get(state), {"env_steps": 64, "run_id": run.id}, 1)
     out = Registry(tmp_path / "out")

@@ -116,7 +116,7 @@ def evaluate_run(
         "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
     }  # fmt: skip
     root = dataset_root(config.dataset)
-    data_hash = dataset_hash(root)  # '' for the toy env (no baked dataset)
+    data_hash = dataset_hash(root) if config.env.kind == "mjx" else ""  # the toy env has no dataset
     if config.env.kind == "mjx":
         results["dataset"] = {
             "root": str(root),

@@ -67,7 +67,8 @@ def export_policy(
     trained_on = Path(dataset) if dataset else dataset_root(config.dataset)
     digest = None  # the toy env has none
     if config.env.kind == "mjx":
-        digest = (not dataset and source_meta.get("dataset_hash")) or dataset_hash(trained_on)
+        recorded = None if dataset else source_meta.get("dataset_hash")
+        digest = recorded or dataset_hash(trained_on)
     if digest == "":
         raise RunError(
             f"{trained_on / 'manifest.json'}: missing, so the policy's dataset cannot be identified "

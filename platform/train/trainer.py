@@ -209,11 +209,12 @@ def train(
         raise ConfigError(f"{exc} (all local devices by default: choose a count with --devices)") from None
     enable_compilation_cache(run.path.parent)
     env = make_env(config, "train")
-    data_hash = dataset_hash(dataset_root(config.dataset)) if config.env.kind == "mjx" else None
+    data_root = dataset_root(config.dataset)
+    data_hash = dataset_hash(data_root) if config.env.kind == "mjx" else None
     trained_on = run.meta().get("dataset_hash")
     if resume and trained_on and data_hash != trained_on:
         console.print(
-            f"[yellow]warning: {dataset_root(config.dataset)} has hash {data_hash}, the run trained on "
+            f"[yellow]warning: {data_root} has hash {data_hash}, the run trained on "
             f"{trained_on} until now: it continues on the changed dataset[/yellow]"
         )
     run.update_meta(device=device_description(), devices=mesh.size, dataset_hash=data_hash)
