@@ -309,6 +309,7 @@ class Env:
         self.nominal_obj_pos = jnp.asarray(nominal.obj_pos)
         self.nominal_obj_quat = jnp.asarray(nominal.obj_quat)
         self.nominal_approach = jnp.asarray(nominal.approach)
+        self.nominal_yaw_offset = jnp.asarray(nominal.yaw_offset)
         init = self.cfg.env.init
         self.arm_bank = jnp.asarray(
             S.arm_bank(
@@ -434,8 +435,8 @@ class Env:
             dhj = jnp.zeros(())
         verts_z = obj_pos[2] + quat_rotate(obj_quat, self.vertices[inst])[:, 2]
         clearance = jnp.min(verts_z) - self.table_height
-        away = obj_pos[:2] - self.base_pos[:2]
-        nominal = yaw_quat(jnp.arctan2(away[1], away[0]))
+        away = obj_pos[:2] - self.base_pos[:2]  # nominal: the yaw of the instance's nominal start
+        nominal = yaw_quat(jnp.arctan2(away[1], away[0]) + self.nominal_yaw_offset[inst])
         if self.analytic_arm:
             jac_det = kinematics.manipulability(d.qpos[self.arm_qpos])  # |det J|: r_MP takes the abs
         else:

@@ -5,11 +5,14 @@ Two things a reset needs that are too costly to compute per env per step on the 
 the auto-reset draws a fresh start at every step:
 
 - :func:`nominal_starts`: for every instance, the curriculum's nominal start (SPEC.md: object
-  upright in its nominal pose, the hand a fixed distance before the target grasp). The object
-  stands in front of the robot, its x axis pointing away from the base, and the arm is solved by
-  IK from its neutral configuration so that the hand has the target grasp's orientation and sits
-  ``offset`` behind the target grasp along the palm normal: the episode starts with D_hr = 0 and
-  D_hp = ``offset``, whatever the instance's grasp height or approach direction.
+  upright in its nominal pose, the hand a fixed distance before the target grasp, the arm in a
+  high-manipulability configuration). The object stands in front of the robot, and the arm is
+  solved by IK from its neutral configuration so that the hand has the target grasp's orientation
+  and sits ``offset`` behind the target grasp along the palm normal: the episode starts with
+  D_hr = 0 and D_hp = ``offset``, whatever the instance's grasp height or approach direction. The
+  object's yaw is the one nearest to "x axis away from the base" at which that arm keeps at least
+  half the neutral arm's |det J| (a side grasp of a pistol grip with the fingers along the flange
+  axis puts the UR5e's wrist in its singularity at the radial yaw: r_MP -0.56 to -0.97 per step).
 - :func:`arm_bank`: arm configurations for the "random 6D hand pose above the table" of the full
   stage, sampled around the neutral arm and kept only where the hand and all fingertips are
   above the table; a reset draws one of them uniformly (thousands of distinct poses; every
@@ -31,6 +34,11 @@ IK_STEP = 0.2  # rad: largest joint change per DLS iteration
 IK_DAMPING = 0.01
 IK_TOL_POS = 1e-3  # m: a nominal start whose IK misses by more is reported in ``residual_pos``
 IK_TOL_ROT = 0.02  # rad
+# Nominal yaw search: offsets from the radial yaw, nearest first, until the start's arm keeps
+# MANIPULABILITY_FRACTION of the neutral arm's |det J| (0.5 x 0.041 > the UR5e's J_max 0.018).
+_YAW_STEPS = np.arange(15, 180, 15)
+YAW_OFFSETS = np.deg2rad([0.0, *np.column_stack([_YAW_STEPS, -_YAW_STEPS]).ravel(), 180.0])  # 0, 15, -15, ...
+MANIPULABILITY_FRACTION = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,6 +197,21 @@ class NominalStarts:
     approach: np.ndarray
     residual_pos: np.ndarray
     residual_rot: np.ndarray
+    yaw_offset: np.ndarray  # [I] the object's yaw minus the radial yaw (x away from the base), rad
+    manipulability: np.ndarray  # [I] |det J| of the arm at the start
+
+
+def manipulability(m: mujoco.MjModel, chain: ArmChain, q: np.ndarray) -> float:
+    """|det J| of the hand site's 6x6 Jacobian over the arm joints at ``q`` (r_MP's measure; the
+    same in any reference point and frame)."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[chain.arm_qpos] = q
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_comPos(m, d)
+    jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jacp, jacr, chain.hand_site)
+    return float(abs(np.linalg.det(np.vstack([jacp[:, chain.arm_dof], jacr[:, chain.arm_dof]]))))
 
 
 def nominal_starts(
@@ -207,11 +230,13 @@ def nominal_starts(
 
     ``vertices[i]`` are instance i's collision vertices (object frame), ``hand_targets[i]`` its
     target hand pose ``(pos, quat)`` in the object frame. The object stands upright on the table
-    (lowest vertex ``clearance`` above it), yawed so its x axis points away from the base through
-    the neutral hand, placed so that the target hand position lies horizontally under/over the
-    neutral hand; the arm then solves the hand to the target orientation, ``offset`` metres behind
-    the target along ``backs[i]`` (object frame unit vectors; default minus the target's palm
-    normal, hand z).
+    (lowest vertex ``clearance`` above it), placed so that the target hand position lies
+    horizontally under/over the neutral hand; the arm then solves the hand to the target
+    orientation, ``offset`` metres behind the target along ``backs[i]`` (object frame unit
+    vectors; default minus the target's palm normal, hand z). The yaw is the first of
+    ``YAW_OFFSETS`` (from x pointing away from the base through the neutral hand) whose IK meets
+    its tolerances with |det J| >= ``MANIPULABILITY_FRACTION`` of the neutral arm's; if none does,
+    the converged one of the largest |det J| (or the radial yaw).
     """
     d = mujoco.MjData(m)
     d.qpos[:] = m.qpos0
@@ -220,30 +245,44 @@ def nominal_starts(
     neutral_pos, _ = _hand_pose(m, d, chain)
     radial = neutral_pos[:2] - np.asarray(base_pos)[:2]
     radial /= max(np.linalg.norm(radial), 1e-9)
-    yaw = np.arctan2(radial[1], radial[0])
-    obj_quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-    out = {k: [] for k in ("arm_q", "obj_pos", "approach", "residual_pos", "residual_rot")}
+    radial_yaw = np.arctan2(radial[1], radial[0])
+    wanted = MANIPULABILITY_FRACTION * manipulability(m, chain, neutral_arm)
+    keys = ("arm_q", "obj_pos", "obj_quat", "approach", "residual_pos", "residual_rot", "yaw_offset")
+    out = {k: [] for k in (*keys, "manipulability")}
     if backs is None:
         backs = [quat_rotate(np.asarray(q, float), np.array([0.0, 0.0, -1.0])) for _, q in hand_targets]
     for verts, (g_pos, g_quat), back in zip(vertices, hand_targets, backs, strict=True):
         z = table_height - float(np.min(verts[:, 2])) + clearance
-        g_world = quat_rotate(obj_quat, np.asarray(g_pos, float))
-        obj_pos = np.array([neutral_pos[0] - g_world[0], neutral_pos[1] - g_world[1], z])
-        target_quat = quat_mul(obj_quat, np.asarray(g_quat, float))
-        forward = -quat_rotate(obj_quat, np.asarray(back, float))  # the way in, world
-        target_pos = obj_pos + g_world - offset * forward
-        q, e_pos, e_rot = solve_arm_ik(m, chain, neutral_arm, target_pos, target_quat)
-        horizontal = forward[:2]
-        approach = horizontal / np.linalg.norm(horizontal) if np.linalg.norm(horizontal) > 0.3 else radial
-        for key, value in zip(out, (q, obj_pos, approach, e_pos, e_rot), strict=True):
+        best, best_score = None, (-1, -1.0)
+        for yaw_offset in YAW_OFFSETS:
+            yaw = radial_yaw + yaw_offset
+            obj_quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            g_world = quat_rotate(obj_quat, np.asarray(g_pos, float))
+            obj_pos = np.array([neutral_pos[0] - g_world[0], neutral_pos[1] - g_world[1], z])
+            target_quat = quat_mul(obj_quat, np.asarray(g_quat, float))
+            forward = -quat_rotate(obj_quat, np.asarray(back, float))  # the way in, world
+            target_pos = obj_pos + g_world - offset * forward
+            q, e_pos, e_rot = solve_arm_ik(m, chain, neutral_arm, target_pos, target_quat)
+            horizontal = forward[:2]
+            approach = horizontal / np.linalg.norm(horizontal) if np.linalg.norm(horizontal) > 0.3 else radial
+            det = manipulability(m, chain, q)
+            score = (int(e_pos < IK_TOL_POS and e_rot < IK_TOL_ROT), det)
+            if best is None or score > best_score:
+                best, best_score = (q, obj_pos, obj_quat, approach, e_pos, e_rot, yaw_offset), score
+            if score[0] and det >= wanted:
+                break
+        for key, value in zip(keys, best, strict=True):
             out[key].append(value)
+        out["manipulability"].append(best_score[1])
     return NominalStarts(
         arm_q=np.asarray(out["arm_q"], np.float32),
         obj_pos=np.asarray(out["obj_pos"], np.float32),
-        obj_quat=np.tile(obj_quat.astype(np.float32), (len(vertices), 1)),
+        obj_quat=np.asarray(out["obj_quat"], np.float32),
         approach=np.asarray(out["approach"], np.float32),
         residual_pos=np.asarray(out["residual_pos"]),
         residual_rot=np.asarray(out["residual_rot"]),
+        yaw_offset=np.asarray(out["yaw_offset"], np.float32),
+        manipulability=np.asarray(out["manipulability"]),
     )
 
 
