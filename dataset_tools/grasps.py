@@ -202,7 +202,7 @@ _PALM_CORNERS = np.array(
 TABLE_MARGIN = 0.005  # automatic grasps keep every hand point this far above the table
 TABLE_TOLERANCE = 0.002  # validate: a target hand deeper than this in the table is a problem
 # The curriculum's first stage starts the open hand this far before the target along its palm
-# normal and moves it in (fcg.env.env.NEAR_OFFSET; paper: 5 cm): that path must clear the table too.
+# normal and moves it in (env.init.near_offset; paper: 5 cm): that path must clear the table too.
 APPROACH_DISTANCE = 0.05
 
 

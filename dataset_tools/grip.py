@@ -16,7 +16,7 @@ to the joint ranges) turns it into arm targets, ``env.substeps`` physics steps f
   category's mass distribution.
 - :func:`reach_test` runs the reference controller (``fcg.env.scripted.approach_goal``, the logic
   of ``grasp_approach_action``) from the stage-1 start, the env's
-  (``fcg.dataset_tools.grasps.start_approach``: the open or thumb-pre-shaped hand ``NEAR_OFFSET``
+  (``fcg.dataset_tools.grasps.start_approach``: the open or thumb-pre-shaped hand ``env.init.near_offset``
   behind the target along the palm normal or its horizontal part) until the r_T condition holds; reached iff it holds within
   ``env.episode_steps`` with the object moved less than ``REACH_PUSH_LIMIT``.
 
@@ -262,13 +262,13 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
 def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
     """The reference controller from the stage-1 start to the target grasp (module docstring)."""
     from fcg.dataset_tools.grasps import start_approach
-    from fcg.env.env import NEAR_OFFSET
     from fcg.env.scripted import approach_goal
 
     r, dt = scene.cfg.reward, scene.cfg.env.control_dt
     joints = np.asarray(joints, float)
-    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), NEAR_OFFSET)  # the env's
-    scene.place(hand_pos, hand_quat, NEAR_OFFSET, start.joints, joints, start.back)
+    offset = scene.cfg.env.init.near_offset
+    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), offset)  # the env's
+    scene.place(hand_pos, hand_quat, offset, start.joints, joints, start.back)
     start_obj = scene.object_pose()[0]
     fingers = start.joints
     push, best = 0.0, (np.inf, np.inf, np.inf)

@@ -386,10 +386,10 @@ def test_grasps_table_clearance_places_the_constraint_hand_by_its_open_index_tip
 
 
 def test_approach_distance_is_the_curriculums_first_stage_offset():
+    from fcg.config import load_config
     from fcg.dataset_tools.grasps import APPROACH_DISTANCE
-    from fcg.env.env import NEAR_OFFSET
 
-    assert APPROACH_DISTANCE == NEAR_OFFSET
+    assert APPROACH_DISTANCE == load_config("paper-explicit").env.init.near_offset
 
 
 def test_auto_grasps_clear_the_table_with_the_object_upright(auto):

@@ -124,6 +124,17 @@ def test_cli_time_limit_resume_of_a_copied_folder_and_eval(tmp_path):
     _fcg("eval", str(checkpoint), "--attempts", "3", "--split", "test", "--num-envs", "2")
     results = json.loads((copy / "eval" / "results.json").read_text())
     assert results["splits"]["test"]["categories"]["all"]["n"] == 3 * 3
+    assert results["stage"] == {"index": 1, "name": "full", "protocol": True}
+    # a stage-1 policy judged where it was trained: its own files, the protocol's table kept
+    _fcg("eval", str(checkpoint), "--attempts", "2", "--split", "test", "--stage", "0")
+    near = json.loads((copy / "eval" / "results-near.json").read_text())
+    assert near["stage"] == {"index": 0, "name": "near", "protocol": False}
+    assert near["splits"]["test"]["categories"]["all"]["n"] == 2 * 3
+    assert "Not the paper's protocol" in (copy / "eval" / "results-near.md").read_text()
+    assert json.loads((copy / "eval" / "results.json").read_text()) == results
+    with pytest.raises(SystemExit) as exc:
+        main(["eval", str(checkpoint), "--stage", "2"])
+    assert exc.value.code == 2
 
 
 def test_resume_rejects_overrides(tmp_path):

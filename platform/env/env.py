@@ -49,8 +49,7 @@ from fcg.errors import DatasetError, FcgError
 from fcg.robot import kinematics
 
 PLACEMENTS = ("near", "far", "full")
-NEAR_OFFSET = 0.05  # m: stage "near", object this far beyond the target grasp (paper: 5 cm)
-FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform
+FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform (the near start is env.init.near_offset)
 DROP_CLEARANCE = 0.002  # m: objects start this far above the table
 ARM_BANK_SIZE = 4096  # random arm poses with the hand above the table, drawn by full-stage resets
 ARM_SPREAD = 0.15  # bank poses are uniform within neutral +- this fraction of each joint range
@@ -302,7 +301,8 @@ class Env:
         self.start_fingers = jnp.asarray(np.stack([a.joints for a in approaches]), jnp.float32)
         nominal = S.nominal_starts(
             m, chain, self.neutral_arm, self.base_pos, self.table_height, DROP_CLEARANCE,
-            [np.asarray(v) for v in self.vertices], hand_targets, NEAR_OFFSET, [a.back for a in approaches],
+            [np.asarray(v) for v in self.vertices], hand_targets, self.cfg.env.init.near_offset,
+            [a.back for a in approaches],
         )  # fmt: skip
         self.nominal = nominal
         self.nominal_arm = jnp.asarray(nominal.arm_q)
@@ -328,7 +328,7 @@ class Env:
         out = []
         for inst, (pos, quat) in zip(self.instances, hand_targets, strict=True):
             opposition = 0.0 if inst.grasp_explicit is None else float(inst.grasp_explicit[7])
-            a = start_approach(inst.hulls, pos, quat, opposition, NEAR_OFFSET)
+            a = start_approach(inst.hulls, pos, quat, opposition, self.cfg.env.init.near_offset)
             joints = np.clip(a.joints, self.hand_ctrl_range[:, 0], self.hand_ctrl_range[:, 1])
             out.append(dataclasses.replace(a, joints=joints))
         return out
@@ -526,12 +526,12 @@ class Env:
         verts_full = quat_rotate(q_full[None], self.vertices[inst])
         xy_full = self._workspace_xy(k_xy, verts_full, init)
         z_full = self.table_height - jnp.min(verts_full[:, 2]) + DROP_CLEARANCE
-        # near: the nominal start (target grasp NEAR_OFFSET before the hand); far: the object moved
+        # near: the nominal start (target grasp init.near_offset before the hand); far: the object moved
         # further along the hand's approach direction, FAR_OFFSET in all
         extra = jnp.where(
             placement == 0,
             0.0,
-            jax.random.uniform(k_far, (), minval=FAR_OFFSET[0], maxval=FAR_OFFSET[1]) - NEAR_OFFSET,
+            jax.random.uniform(k_far, (), minval=FAR_OFFSET[0], maxval=FAR_OFFSET[1]) - init.near_offset,
         )
         pos_nom = self.nominal_obj_pos[inst].at[:2].add(extra * self.nominal_approach[inst])
         full = placement == 2

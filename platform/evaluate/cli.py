@@ -26,6 +26,10 @@ def register(app: typer.Typer) -> None:
         num_envs: int = typer.Option(
             None, "--num-envs", help="parallel envs (default: the run's eval.num_envs; fewer on a CPU)"
         ),
+        stage: int = typer.Option(
+            None, "--stage", help="start from this curriculum stage's placements (default: the last = the "
+            "paper's protocol; 0: the nominal start); written to eval/results-<stage name>.*",
+        ),
     ) -> None:
         """Evaluate a checkpoint with the paper's protocol; writes <run>/eval/results.{json,md}."""
         from fcg.dataset_tools.paths import resolve_dataset
@@ -52,7 +56,9 @@ def register(app: typer.Typer) -> None:
 
             folder = None if dataset is None else resolve_dataset(dataset)
             results = evaluate_run(
-                run, checkpoint, split, attempts, seed, progress=report, dataset=folder, num_envs=num_envs
+                run, checkpoint, split, attempts, seed, progress=report, dataset=folder, num_envs=num_envs,
+                stage=stage,
             )
         console.print(Markdown(markdown(results)))
-        console.print(f"wrote {run.eval_dir / 'results.json'} and results.md")
+        stem = "results" if results["stage"]["protocol"] else f"results-{results['stage']['name']}"
+        console.print(f"wrote {run.eval_dir / stem}.json and {stem}.md")

@@ -12,7 +12,7 @@ import numpy as np
 
 from fcg.config import Config
 from fcg.dataset_tools.paths import dataset_hash, dataset_root
-from fcg.errors import RunError
+from fcg.errors import ConfigError, RunError
 from fcg.evaluate.protocol import run_attempts
 from fcg.evaluate.rollouts import write_rollouts
 from fcg.evaluate.table import split_results, write_results
@@ -93,12 +93,16 @@ def evaluate_run(
     progress: Callable[[str, int, int], None] | None = None,
     dataset: Path | None = None,
     num_envs: int | None = None,
+    stage: int | None = None,
 ) -> dict[str, Any]:
     """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``.
 
     ``dataset`` evaluates on another baked dataset than the run's (its own train/test split);
     the results name both datasets' hashes. ``num_envs`` replaces the run's ``eval.num_envs``
-    (a policy trained on a GPU evaluated on a CPU); it does not change what is measured."""
+    (a policy trained on a GPU evaluated on a CPU); it does not change what is measured.
+    ``stage`` starts the attempts from that curriculum stage's placements instead of the last
+    stage's (the paper's protocol), e.g. 0 for a policy that has only learned the nominal start;
+    its results go to ``eval/results-<stage name>.{json,md}`` so the protocol's table is kept."""
     config = run.config()
     if num_envs is not None:
         config.eval.num_envs = num_envs
@@ -109,11 +113,16 @@ def evaluate_run(
     enable_compilation_cache(run.path.parent)
     attempts = attempts or config.eval.attempts
     splits = ["train", "test"] if split == "all" else [split]
-    stage = len(config.curriculum.stages) - 1  # full difficulty: rotations sampled as in training
+    stages = config.curriculum.stages
+    last = len(stages) - 1  # full difficulty: rotations sampled as in training (the protocol)
+    stage = last if stage is None else stage
+    if not 0 <= stage <= last:
+        raise ConfigError(f"--stage {stage}: the run's curriculum has stages 0..{last}")
     results: dict[str, Any] = {
         "run": run.id, "checkpoint": checkpoint.name, "representation": config.env.representation,
         "attempts_per_object": attempts, "episode_steps": config.eval.episode_steps, "confidence": 0.95,
         "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
+        "stage": {"index": stage, "name": stages[stage].name, "protocol": stage == last},
     }  # fmt: skip
     root = dataset_root(config.dataset)
     data_hash = dataset_hash(root) if config.env.kind == "mjx" else ""  # the toy env has no dataset
@@ -137,8 +146,10 @@ def evaluate_run(
         record=config.eval.record_rollouts if hasattr(env, "recording_model") else 0,
     )
     if outcome.trace is not None:
-        meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash}
-        paths = write_rollouts(env, outcome.trace, run.rollouts, meta)
+        meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash,
+                "stage": stages[stage].name}  # fmt: skip
+        prefix = "eval" if stage == last else f"eval-{stages[stage].name}"
+        paths = write_rollouts(env, outcome.trace, run.rollouts, meta, prefix)
         results["rollouts"] = [str(p.relative_to(run.path)) for p in paths]
     n, s = outcome.counts(env.num_instances)
     reached = np.bincount(outcome.instance, weights=outcome.pregrasp, minlength=env.num_instances)
@@ -153,5 +164,5 @@ def evaluate_run(
             n[members], s[members], int(reached[members].sum()), [names[i] for i in members],
             np.asarray(cat_index)[members], categories,
         )  # fmt: skip
-    write_results(run.eval_dir, results)
+    write_results(run.eval_dir, results, "results" if stage == last else f"results-{stages[stage].name}")
     return results

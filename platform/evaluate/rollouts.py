@@ -31,8 +31,8 @@ def _target(trace: dict, t: int, k: int, representation: str) -> dict:
     }
 
 
-def write_rollouts(env, trace: dict, folder: Path, metadata: dict) -> list[Path]:
-    """One MCAP file per traced slot, ``eval_<split>_<k>.mcap`` with the instance's split;
+def write_rollouts(env, trace: dict, folder: Path, metadata: dict, prefix: str = "eval") -> list[Path]:
+    """One MCAP file per traced slot, ``<prefix>_<split>_<k>.mcap`` with the instance's split;
     ``metadata`` holds run_id, checkpoint, dataset_hash, seed."""
     from fcg.record import EpisodeWriter
 
@@ -44,7 +44,7 @@ def write_rollouts(env, trace: dict, folder: Path, metadata: dict) -> list[Path]
         steps = int(trace["steps"][k])
         inst = env.instances[instance]
         split = inst.split or "all"
-        path = folder / f"eval_{split}_{k:03d}.mcap"
+        path = folder / f"{prefix}_{split}_{k:03d}.mcap"
         meta = {**metadata, "object_instance": f"{inst.category}/{inst.name}", "split": split}
         model = env.recording_model(instance)
         with EpisodeWriter(path, model, meta, control_dt=env.cfg.env.control_dt) as writer:

@@ -94,6 +94,13 @@ def markdown(results: dict[str, Any]) -> str:
         f"Success rates in %: mean ± {conf} % confidence interval (normal approximation, as in the paper).",
         "",
     ]
+    stage = results.get("stage")
+    if stage and not stage["protocol"]:
+        lines += [
+            f"**Not the paper's protocol**: attempts start from curriculum stage {stage['index']} "
+            f"({stage['name']})'s placements.",
+            "",
+        ]
     if "dataset" in results:
         d = results["dataset"]
         other = d.get("trained_on") and d["trained_on"] != d["hash"]
@@ -125,9 +132,9 @@ def markdown(results: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_results(folder: str | Path, results: dict[str, Any]) -> tuple[Path, Path]:
+def write_results(folder: str | Path, results: dict[str, Any], stem: str = "results") -> tuple[Path, Path]:
     folder = Path(folder)
-    json_path, md_path = folder / "results.json", folder / "results.md"
+    json_path, md_path = folder / f"{stem}.json", folder / f"{stem}.md"
     write_json(json_path, results)
     write_text(md_path, markdown(results))
     return json_path, md_path
