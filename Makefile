@@ -48,7 +48,7 @@ test-all: setup
 # the curriculum; a CPU gets ~150 env steps/s, far too few for stage-1 success: docs/results.md),
 # its evaluation with the paper's protocol and a recorded rollout, and the command to replay it.
 DEMO_OUT ?= runs/demo
-DEMO_TRAIN_MIN ?= 4
+DEMO_TRAIN_MIN ?= 7
 demo: setup
 	@mkdir -p $(DEMO_OUT)
 	$(FCG) --version
@@ -58,10 +58,12 @@ demo: setup
 	$(FCG) robot show --out $(DEMO_OUT)/robot.png
 	$(FCG) train --preset paper-explicit --dry-run --set ppo.num_envs=4096 > $(DEMO_OUT)/paper-explicit.yaml
 	$(FCG) train --preset smoke --name demo-smoke --tags demo --time-limit $(DEMO_TRAIN_MIN)
-	$(FCG) eval demo-smoke --split test --attempts 1 --num-envs 3
+	$(FCG) runs compare demo-smoke -m train/success -m env/dist/pos -m env/dist/joints -m train/episode_return \
+	  --out $(DEMO_OUT)/learning.png
+	$(FCG) eval demo-smoke --stage 0 --split test --attempts 4 --num-envs 12
 	$(FCG) runs ls
-	@echo "demo outputs: $(DEMO_OUT)/ (dataset sheet, robot render, resolved paper config) and the run demo-smoke"
-	@echo "(config, metrics, checkpoint, eval/results.md, rollouts/*.mcap); replay: $(FCG) view demo-smoke"
+	@echo "demo outputs: $(DEMO_OUT)/ (dataset sheet, robot render, resolved paper config, learning curves) and the"
+	@echo "run demo-smoke (config, metrics, checkpoint, eval/results-nominal.md, rollouts/*.mcap); replay: $(FCG) view demo-smoke"
 
 # Re-take the viewer screenshots in docs/ (the browser tests, copying their screenshots).
 screenshots: setup

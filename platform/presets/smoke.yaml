@@ -5,13 +5,20 @@ dataset:
   train_per_category: 2
   sdf:
     resolution: 32
+env:
+  # the GPU runs' contact caps: 2.2x the CPU's env steps/s (docs/performance.md "Contact caps on the CPU")
+  max_geom_pairs: 12
+  max_contact_points: 48
+  episode_steps: 100  # more episodes (resets to the stage-1 start) per CPU minute
 curriculum:
   window_episodes: 50  # per instance: few envs on a CPU, judge the stage on recent episodes
 ppo:
   num_envs: 64
-  rollout_steps: 16
+  # more, smaller updates per CPU minute (8 x 64 = 512 transitions, 8 epochs): the hand within
+  # 3-5 cm of the target after 100 k steps, was 6-12 cm with 16 steps and 4 epochs (docs/results.md)
+  rollout_steps: 8
   num_minibatches: 4
-  update_epochs: 4
+  update_epochs: 8
   total_env_steps: 200000
   hidden_sizes: [128, 64]
   # near-zero first actions and a narrower start: 64 envs cannot average out a policy that walks
