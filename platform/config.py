@@ -301,7 +301,11 @@ class PPOConfig(Section):
     hidden_sizes: list[int] = Field(default_factory=lambda: [512, 256, 128])
     critic_hidden_sizes: list[int] | None = Field(None, description="None: same as hidden_sizes")
     activation: Literal["elu", "relu", "tanh"] = "elu"
-    init_log_std: float = Field(0.0, le=2)
+    init_log_std: float | list[float] = Field(
+        0.0,
+        description="initial log-std of the Gaussian policy: one value, or one per action dimension "
+        "(explicit and constraint: 3 hand position, 3 hand rotation, 5 finger joints)",
+    )
     actor_output_scale: float = Field(
         1.0,
         gt=0,
@@ -314,6 +318,15 @@ class PPOConfig(Section):
     normalize_values: bool = Field(
         True, description="critic learns standardised returns (rl_games normalize_value)"
     )
+
+    @field_validator("init_log_std")
+    @classmethod
+    def _log_std_at_most_2(cls, v: float | list[float]) -> float | list[float]:
+        if max(v if isinstance(v, list) else [v], default=0.0) > 2:
+            raise ValueError(f"init_log_std {v}: every value must be <= 2 (std <= 7.4)")
+        if isinstance(v, list) and not v:
+            raise ValueError("init_log_std: an empty list")
+        return v
 
     @model_validator(mode="after")
     def _batch_divides(self) -> PPOConfig:

@@ -167,3 +167,21 @@ def test_actor_output_scale_starts_near_zero_actions():
     bias = states[1.0].params["actor"][-1]["b"]
     assert jnp.allclose(means[0.01], 0.01 * (means[1.0] - bias), atol=1e-6)
     assert jnp.array_equal(states[0.01].params["critic"][-1]["b"], states[1.0].params["critic"][-1]["b"])
+
+
+def test_init_log_std_per_action_dimension():
+    """One value broadcasts; a list sets each action dimension; a list of the wrong length or a
+    value above 2 is an error naming the key."""
+    from pydantic import ValidationError
+
+    from fcg.errors import ConfigError
+
+    base = dict(num_envs=8, rollout_steps=4, num_minibatches=2, hidden_sizes=[16])
+    one = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=-1.5))
+    np.testing.assert_array_equal(one.params["log_std"], [-1.5, -1.5, -1.5])
+    per = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=[-2.0, -1.0, 0.0]))
+    np.testing.assert_array_equal(per.params["log_std"], [-2.0, -1.0, 0.0])
+    with pytest.raises(ConfigError, match="init_log_std has 2 values; the env's actions have 3"):
+        ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=[0.0, 0.0]))
+    with pytest.raises(ValidationError, match="must be <= 2"):
+        PPOConfig(**base, init_log_std=[0.0, 2.5, 0.0])

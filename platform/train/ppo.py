@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import optax
 
 from fcg.config import PPOConfig
+from fcg.errors import ConfigError
 
 LR_MIN, LR_MAX = 1e-6, 1e-2  # rl_games AdaptiveScheduler bounds
 LR_FACTOR = 1.5  # rl_games AdaptiveScheduler step
@@ -126,9 +127,12 @@ def init_params(
     if cfg.actor_output_scale != 1.0:
         last = actor[-1]
         actor[-1] = {"w": last["w"] * cfg.actor_output_scale, "b": jnp.zeros_like(last["b"])}
+    log_std = jnp.asarray(cfg.init_log_std, jnp.float32)
+    if log_std.ndim and log_std.shape != (action_size,):
+        raise ConfigError(f"ppo.init_log_std has {log_std.shape[0]} values; the env's actions have {action_size}")
     return {
         "actor": actor,
-        "log_std": jnp.full((action_size,), cfg.init_log_std, jnp.float32),
+        "log_std": jnp.broadcast_to(log_std, (action_size,)),
         "critic": mlp_init(k_critic, [critic_obs_size, *critic_hidden, 1]),
     }
 
