@@ -48,7 +48,7 @@ test-all: setup
 # the curriculum; a CPU gets ~150 env steps/s, far too few for stage-1 success: docs/results.md),
 # its evaluation with the paper's protocol and a recorded rollout, and the command to replay it.
 DEMO_OUT ?= runs/demo
-DEMO_TRAIN_MIN ?= 7
+DEMO_TRAIN_MIN ?= 9
 demo: setup
 	@mkdir -p $(DEMO_OUT)
 	$(FCG) --version

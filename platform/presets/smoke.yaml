@@ -21,11 +21,13 @@ ppo:
   update_epochs: 8
   total_env_steps: 200000
   hidden_sizes: [128, 64]
-  # near-zero first actions and a narrower start: 64 envs cannot average out a policy that walks
-  # the hand away (same 14 min on this CPU: mean hand distance 7-10 cm vs. 16-18 cm with 1.0 / -1.0;
-  # docs/results.md "CPU runs of the real env")
+  # near-zero first actions (CleanRL's 0.01 last layer) and a per-dimension exploration noise: a
+  # narrow one on the hand pose (std 0.14: 64 envs cannot average out a hand that wanders off) and
+  # rl_games' std 1 on the 5 finger joints, which must travel ~0.9 rad to the grasp's. CPU runs O-R
+  # in docs/results.md: 20 successes in 136 k steps (13 in the last 40 k), against 1 with one std
+  # of 0.22 for all 11 dimensions
   actor_output_scale: 0.01
-  init_log_std: -1.5
+  init_log_std: [-2, -2, -2, -2, -2, -2, 0, 0, 0, 0, 0]
 eval:
   attempts: 4
   num_envs: 32
