@@ -58,7 +58,7 @@ demo: setup
 	$(FCG) robot show --out $(DEMO_OUT)/robot.png
 	$(FCG) train --preset paper-explicit --dry-run --set ppo.num_envs=4096 > $(DEMO_OUT)/paper-explicit.yaml
 	$(FCG) train --preset smoke --name demo-smoke --tags demo --time-limit $(DEMO_TRAIN_MIN)
-	$(FCG) runs compare demo-smoke -m train/success -m env/dist/pos -m env/dist/joints -m train/episode_return \
+	$(FCG) runs compare demo-smoke -m curriculum/window_success -m env/dist/pos -m env/dist/joints -m train/episode_return \
 	  --out $(DEMO_OUT)/learning.png
 	$(FCG) eval demo-smoke --stage 0 --split test --attempts 4 --num-envs 12
 	$(FCG) runs ls

@@ -277,3 +277,19 @@ def test_train_dry_run_prints_resolved_config(tmp_path):
     assert res.returncode == 0 and "num_envs: 4096" in res.stdout and "representation: explicit" in res.stdout
     bad = _fcg(["train", "--dry-run", "--set", "ppo.num_envz=1"], tmp_path)
     assert bad.returncode == 2 and "ppo.num_envs" in bad.stderr
+
+
+def test_best_success_prefers_the_pooled_window_over_a_one_episode_line(registry, config):
+    """A log line where 1 of 1 episodes succeeded must not make a 4 % run look like 100 %."""
+    from fcg.runs.cli import _summary
+
+    run = registry.create(config, name="noisy")
+    with run.metrics_writer(tensorboard=False) as w:
+        w.log(100, {"train/success": 0.0, "curriculum/window_success": 0.01})
+        w.log(200, {"train/success": 1.0, "curriculum/window_success": 0.04})
+        w.log(300, {"train/success": 0.02, "curriculum/window_success": 0.03})
+    assert _summary(run) == {"steps": 300, "best_success": 0.04}
+    old = registry.create(config, name="before-the-window-metric")
+    with old.metrics_writer(tensorboard=False) as w:
+        w.log(100, {"train/success": 0.5})
+    assert _summary(old)["best_success"] == 0.5

@@ -31,14 +31,21 @@ def _duration(meta: dict) -> str:
 
 
 def _summary(run: Run) -> dict:
-    """Last step and best success of a run, read from its metrics."""
-    steps, best = None, None
+    """Last step and best success of a run, read from its metrics: the best of
+    ``curriculum/window_success`` (each instance's last ``window_episodes`` episodes, pooled), or of
+    ``train/success`` for runs logged before it existed (a log line's own episodes: noisy where few
+    ended, e.g. 1 of 1 between two synchronised time-outs)."""
+    steps, pooled, per_line = None, None, None
     for record in run.metrics():
         steps = record.get("step", steps)
-        for key, value in record.items():
-            if key.endswith("success") and key.count("/") <= 1 and isinstance(value, (int, float)):
-                best = value if best is None else max(best, value)
-    return {"steps": steps, "best_success": best}
+        for key in ("curriculum/window_success", "train/success"):
+            value = record.get(key)
+            if isinstance(value, (int, float)):
+                if key == "train/success":
+                    per_line = value if per_line is None else max(per_line, value)
+                else:
+                    pooled = value if pooled is None else max(pooled, value)
+    return {"steps": steps, "best_success": pooled if pooled is not None else per_line}
 
 
 @app.command("ls")

@@ -150,6 +150,9 @@ def summarize(
     window_rates = scheduler.window_success()
     if np.isfinite(window_rates).any():
         out["curriculum/min_instance_success"] = float(np.nanmin(window_rates))
+    window_episodes, window_successes = scheduler.window_counts()
+    if window_episodes.sum() > 0:  # pooled over every instance's recent episodes: steadier than train/success
+        out["curriculum/window_success"] = float(window_successes.sum() / window_episodes.sum())
     for key, value in window.metric_sums.items():
         if key == "success":
             continue
