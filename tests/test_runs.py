@@ -293,3 +293,11 @@ def test_best_success_prefers_the_pooled_window_over_a_one_episode_line(registry
     with old.metrics_writer(tensorboard=False) as w:
         w.log(100, {"train/success": 0.5})
     assert _summary(old)["best_success"] == 0.5
+
+
+def test_step_tick_labels_are_short():
+    from fcg.runs.compare import _short_count
+
+    assert [_short_count(v) for v in (0, 500, 20_000, 140_000, 1_500_000, 2e9)] == [
+        "0", "500", "20k", "140k", "1.5M", "2G"
+    ]  # fmt: skip

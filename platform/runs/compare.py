@@ -88,12 +88,21 @@ def final_values(runs: list[Run], metrics: list[str]) -> list[dict]:
     return rows
 
 
+def _short_count(value: float) -> str:
+    """An env-step count as a tick label: 0, 500, 20k, 1.5M, 2G."""
+    for scale, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if abs(value) >= scale:
+            return f"{value / scale:g}{suffix}"
+    return f"{value:g}"
+
+
 def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title: str | None = None) -> Path:
     """Write a PNG: one row per metric, columns = against env steps and against wall-clock."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     out = Path(out)
     fig, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.2 * len(metrics)), squeeze=False)
@@ -112,6 +121,8 @@ def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title:
                                     color=color, alpha=0.2, lw=0)  # fmt: skip
                 any_data = True
             ax.set_xlabel("wall-clock [min]" if use_wall else "env steps")
+            if not use_wall:  # 1.2M, not 1200000 (overlapping tick labels) or matplotlib's 1e6 offset
+                ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: _short_count(v)))
             ax.set_ylabel(metric)
             ax.grid(alpha=0.3)
             if curves and col == 0:
@@ -121,7 +132,8 @@ def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title:
         from fcg.errors import RunError
 
         raise RunError(f"none of the runs logged any of: {', '.join(metrics)}")
-    fig.suptitle(title or "run comparison (bands: 95 % CI over runs of a group)")
+    default = "run comparison (bands: 95 % CI over runs of a group)" if len(runs) > 1 else "learning curves"
+    fig.suptitle(title or default)
     fig.tight_layout()
     from fcg.utils.atomic import atomic_open
 
