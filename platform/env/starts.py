@@ -236,7 +236,8 @@ def nominal_starts(
     vectors; default minus the target's palm normal, hand z). The yaw is the first of
     ``YAW_OFFSETS`` (from x pointing away from the base through the neutral hand) whose IK meets
     its tolerances with |det J| >= ``MANIPULABILITY_FRACTION`` of the neutral arm's; if none does,
-    the converged one of the largest |det J| (or the radial yaw).
+    the one of the largest |det J| among those whose IK converged (among all, if none did; the
+    residuals say so).
     """
     d = mujoco.MjData(m)
     d.qpos[:] = m.qpos0
