@@ -322,10 +322,11 @@ class PPOConfig(Section):
     @field_validator("init_log_std")
     @classmethod
     def _log_std_at_most_2(cls, v: float | list[float]) -> float | list[float]:
-        if max(v if isinstance(v, list) else [v], default=0.0) > 2:
-            raise ValueError(f"init_log_std {v}: every value must be <= 2 (std <= 7.4)")
-        if isinstance(v, list) and not v:
+        values = v if isinstance(v, list) else [v]
+        if not values:
             raise ValueError("init_log_std: an empty list")
+        if max(values) > 2:
+            raise ValueError(f"init_log_std {v}: every value must be <= 2 (std <= 7.4)")
         return v
 
     @model_validator(mode="after")

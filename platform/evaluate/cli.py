@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
         """Evaluate a checkpoint with the paper's protocol; writes <run>/eval/results.{json,md}."""
         from fcg.dataset_tools.paths import resolve_dataset
         from fcg.errors import ConfigError
-        from fcg.evaluate.evaluate import evaluate_run, resolve_target
+        from fcg.evaluate.evaluate import evaluate_run, resolve_target, stage_suffix
         from fcg.evaluate.table import markdown
 
         valid: tuple[Literal["train", "test", "all"], ...] = ("train", "test", "all")
@@ -60,5 +60,5 @@ def register(app: typer.Typer) -> None:
                 stage=stage,
             )
         console.print(Markdown(markdown(results)))
-        stem = "results" if results["stage"]["protocol"] else f"results-{results['stage']['name']}"
+        stem = "results" + stage_suffix(results["stage"])
         console.print(f"wrote {run.eval_dir / stem}.json and {stem}.md")

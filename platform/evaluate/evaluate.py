@@ -66,6 +66,12 @@ def eval_env(config: Config, split: str):
     return env
 
 
+def stage_suffix(stage: dict[str, Any]) -> str:
+    """'' for the protocol's stage, else '-<stage name>': what the files of an off-protocol eval
+    (``results-<name>.*``, ``eval-<name>_*.mcap``) carry so the protocol's are kept."""
+    return "" if stage["protocol"] else f"-{stage['name']}"
+
+
 def deterministic_policy(
     config: Config, state: ppo.TrainState
 ) -> Callable[[jax.Array, jax.Array], jax.Array]:
@@ -148,8 +154,7 @@ def evaluate_run(
     if outcome.trace is not None:
         meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash,
                 "stage": stages[stage].name}  # fmt: skip
-        prefix = "eval" if stage == last else f"eval-{stages[stage].name}"
-        paths = write_rollouts(env, outcome.trace, run.rollouts, meta, prefix)
+        paths = write_rollouts(env, outcome.trace, run.rollouts, meta, "eval" + stage_suffix(results["stage"]))
         results["rollouts"] = [str(p.relative_to(run.path)) for p in paths]
     n, s = outcome.counts(env.num_instances)
     reached = np.bincount(outcome.instance, weights=outcome.pregrasp, minlength=env.num_instances)
@@ -164,5 +169,5 @@ def evaluate_run(
             n[members], s[members], int(reached[members].sum()), [names[i] for i in members],
             np.asarray(cat_index)[members], categories,
         )  # fmt: skip
-    write_results(run.eval_dir, results, "results" if stage == last else f"results-{stages[stage].name}")
+    write_results(run.eval_dir, results, "results" + stage_suffix(results["stage"]))
     return results

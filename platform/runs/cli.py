@@ -35,16 +35,14 @@ def _summary(run: Run) -> dict:
     ``curriculum/window_success`` (each instance's last ``window_episodes`` episodes, pooled), or of
     ``train/success`` for runs logged before it existed (a log line's own episodes: noisy where few
     ended, e.g. 1 of 1 between two synchronised time-outs)."""
-    steps, pooled, per_line = None, None, None
+    steps, best = None, {"curriculum/window_success": None, "train/success": None}
     for record in run.metrics():
         steps = record.get("step", steps)
-        for key in ("curriculum/window_success", "train/success"):
-            value = record.get(key)
-            if isinstance(value, (int, float)):
-                if key == "train/success":
-                    per_line = value if per_line is None else max(per_line, value)
-                else:
-                    pooled = value if pooled is None else max(pooled, value)
+        for key, value in best.items():
+            new = record.get(key)
+            if isinstance(new, (int, float)):
+                best[key] = new if value is None else max(value, new)
+    pooled, per_line = best.values()
     return {"steps": steps, "best_success": pooled if pooled is not None else per_line}
 
 
