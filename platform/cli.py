@@ -54,7 +54,11 @@ def _mount() -> None:
     register_eval(app)
     dataset_app.command("annotate")(annotate)  # the viewer owns the app; users find it with the datasets
     register_viewer(app)
-    app.add_typer(bench_app, name="bench", help="Measure speed: `fcg bench env`.")
+    app.add_typer(
+        bench_app,
+        name="bench",
+        help="Measure speed and contact fidelity: `fcg bench env`, `fcg bench contacts`.",
+    )
 
 
 _mount()

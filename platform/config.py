@@ -167,7 +167,10 @@ class InitConfig(Section):
     workspace_max: tuple[float, float] = (0.85, 0.35)
     hand_height: tuple[float, float] = Field((0.25, 0.45), description="hand start z range above table")
     near_offset: float = Field(
-        0.05, gt=0, le=0.5, description="m: placement near starts the hand this far behind the target grasp (paper: 5 cm)"
+        0.05,
+        gt=0,
+        le=0.5,
+        description="m: placement near starts the hand this far behind the target grasp (paper: 5 cm)",
     )
 
     @model_validator(mode="after")

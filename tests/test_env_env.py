@@ -231,3 +231,27 @@ def test_load_instance_roundtrip_and_errors(tmp_path):
     (folder / "grasps.json").write_text(json.dumps({"explicit": {}}))
     with pytest.raises(DatasetError, match="explicit"):
         load_instance(folder)
+
+
+@pytest.mark.slow
+def test_step_parts_are_timed_on_the_batched_state(explicit_env):
+    """`fcg bench env --breakdown`: every part compiles and runs on the step's own batched state
+    (per-env models, the solver's input prepared by the forward pass up to it)."""
+    from fcg.env.cli import time_step_parts
+
+    env, reset, step = explicit_env
+    action = jnp.zeros((env.num_envs, env.action_size))
+    state = step(reset(jax.random.PRNGKey(0)), action)
+    parts = time_step_parts(env, state, action, repeats=2)
+    assert set(parts) == {
+        "step",
+        "physics",
+        "mjx_step",
+        "fwd_position",
+        "collision",
+        "solve",
+        "reset_draw",
+        "control",
+    }
+    assert all(np.isfinite(ms) and ms > 0 for name, ms in parts.items() if name != "control")
+    assert parts["control"] == pytest.approx(parts["step"] - parts["physics"])

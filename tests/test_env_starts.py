@@ -70,7 +70,6 @@ def test_closed_form_ik_step_equals_mujocos_jacobian_step(scene):
     np.testing.assert_allclose(np.asarray(got), expected, atol=2e-5)
 
 
-
 def _nominal(m, cfg, hand_quat_in_object):
     """The nominal start of one box-like object whose target hand sits 0.1 m above its origin
     with the given orientation (object frame)."""
@@ -114,7 +113,9 @@ def test_nominal_start_turns_the_object_out_of_the_wrist_singularity(scene, monk
     neutral = starts.manipulability(m, chain, NEUTRAL_ARM_Q)
     start = _nominal(m, cfg, across)
     assert start.yaw_offset[0] != 0.0 and _solved(start, neutral)
-    np.testing.assert_allclose(starts.manipulability(m, chain, start.arm_q[0]), start.manipulability[0], rtol=1e-3)
+    np.testing.assert_allclose(
+        starts.manipulability(m, chain, start.arm_q[0]), start.manipulability[0], rtol=1e-3
+    )
     monkeypatch.setattr(starts, "YAW_OFFSETS", np.zeros(1))  # what the radial yaw alone gives
     radial = _nominal(m, cfg, across)
     assert radial.manipulability[0] < 0.2 * neutral

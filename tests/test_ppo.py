@@ -179,7 +179,9 @@ def test_init_log_std_per_action_dimension():
     base = dict(num_envs=8, rollout_steps=4, num_minibatches=2, hidden_sizes=[16])
     one = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=-1.5))
     np.testing.assert_array_equal(one.params["log_std"], [-1.5, -1.5, -1.5])
-    per = ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=[-2.0, -1.0, 0.0]))
+    per = ppo.init_train_state(
+        jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=[-2.0, -1.0, 0.0])
+    )
     np.testing.assert_array_equal(per.params["log_std"], [-2.0, -1.0, 0.0])
     with pytest.raises(ConfigError, match="init_log_std has 2 values; the env's actions have 3"):
         ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=[0.0, 0.0]))

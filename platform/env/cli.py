@@ -26,9 +26,10 @@ def load_scene_fn(spec: str):
         raise FcgError(f"--scene {spec}: cannot load the scene builder ({exc})") from None
 
 
-def bench_env(env, steps: int, seed: int = 0) -> dict:
+def bench_env(env, steps: int, seed: int = 0, breakdown: bool = False) -> dict:
     """Time the jitted reset and step (compile = first call) and ``steps`` further steps with
-    random actions in [-1, 1]. Returns the figures as a dict."""
+    random actions in [-1, 1]; with ``breakdown`` also the parts of the step
+    (:func:`time_step_parts`) on the state the timed steps reached. Returns the figures as a dict."""
     import jax
 
     reset, step = jax.jit(env.reset), jax.jit(env.step)
@@ -47,7 +48,7 @@ def bench_env(env, steps: int, seed: int = 0) -> dict:
         nan_resets = nan_resets + state.metrics["nan_reset"].sum()
     jax.block_until_ready(state)
     elapsed = time.perf_counter() - t0
-    return {
+    result = {
         "num_envs": env.num_envs,
         "steps": steps,
         "instances": env.num_instances,
@@ -66,6 +67,59 @@ def bench_env(env, steps: int, seed: int = 0) -> dict:
         "jax": jax.__version__,
         "host": stdlib_platform.node(),
     }
+    if breakdown:
+        result["breakdown_ms"] = time_step_parts(env, state, actions[0], repeats=max(steps // 3, 3))
+    return result
+
+
+def time_step_parts(env, state, action, repeats: int) -> dict[str, float]:
+    """Milliseconds per call, for the whole batch, of the control step and of its parts, each
+    jitted alone on the same batched state: where the step's time goes (issue 7: profile, then
+    cut). The parts overlap (``physics`` holds the substeps' ``mjx.step`` calls, ``mjx_step``
+    holds ``collision`` and ``solve``); ``control`` = step - physics is the IK, observation,
+    reward, termination and auto-reset together, ``reset_draw`` the auto-reset alone."""
+    import jax
+    from mujoco import mjx
+
+    info = {k: v for k, v in state.info.items() if not k.startswith("final_")}
+    models = jax.vmap(env._model_of)(info["instance_id"], info["mass"])
+    substeps = env.cfg.env.substeps
+
+    def before_solve(m, d):  # mjx.forward up to the constraint solver
+        d = mjx.fwd_position(m, d)
+        return mjx.fwd_acceleration(m, mjx.fwd_actuation(m, mjx.fwd_velocity(m, d)))
+
+    per_env = {
+        "physics": lambda m, d: jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(m, x), d),
+        "mjx_step": mjx.step,
+        "fwd_position": mjx.fwd_position,
+        "collision": mjx.collision,
+        "solve": mjx.solve,
+    }
+    solver_input = jax.jit(jax.vmap(before_solve))(models, state.data)
+    parts = {"step": (jax.jit(env.step), (state, action))}
+    for name, fn in per_env.items():
+        data = solver_input if name == "solve" else state.data
+        parts[name] = (jax.jit(jax.vmap(fn)), (models, data))
+    reset_draw = jax.vmap(env._reset_one)
+    parts["reset_draw"] = (
+        jax.jit(reset_draw),
+        (
+            jax.vmap(jax.random.fold_in, (None, 0))(jax.random.PRNGKey(7), jax.numpy.arange(env.num_envs)),
+            info["stage"],
+            info["instance_id"],
+        ),
+    )
+    times = {}
+    for name, (fn, args) in parts.items():
+        jax.block_until_ready(fn(*args))  # compile
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            out = fn(*args)
+        jax.block_until_ready(out)
+        times[name] = 1e3 * (time.perf_counter() - t0) / repeats
+    times["control"] = times["step"] - times["physics"]
+    return times
 
 
 def _peak_memory_gb() -> float | None:
@@ -82,7 +136,11 @@ def print_table(result: dict) -> None:
     table.add_column("figure")
     table.add_column("value", justify="right")
     for key, value in result.items():
-        table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+        if key == "breakdown_ms":
+            for part, ms in value.items():
+                table.add_row(f"{part} (ms per batched call)", f"{ms:.4g}")
+        else:
+            table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
 
 
@@ -95,6 +153,9 @@ def env_command(
     dataset: str = typer.Option(None, "--dataset", help="dataset folder; default from the config"),
     scene: str = typer.Option("fcg.robot.scene:build_scene", "--scene", help="scene builder module:function"),
     out: str = typer.Option(None, "--out", help="JSON output; default runs/bench/env-<time>.json"),
+    breakdown: bool = typer.Option(
+        False, "--breakdown", help="also time the step's parts (physics, collision, solver, reset)"
+    ),
 ) -> None:
     """Control steps per second of the full step (physics, IK, obs, reward) and compile time."""
     from fcg.config import load_config
@@ -111,12 +172,93 @@ def env_command(
     with console.status(f"building {len(instances)} instance models"):
         env = Env(cfg, instances, envs, scene_fn=load_scene_fn(scene))
     with console.status("compiling and timing (compiling the MJX step takes minutes on a CPU)"):
-        result = bench_env(env, steps)
+        result = bench_env(env, steps, breakdown=breakdown)
     result["dataset"] = str(root)
     result["overrides"] = list(overrides)
     result["compilation_cache"] = str(cache)
     print_table(result)
     path = Path(out or Path(cfg.logging.runs_root) / "bench" / f"env-{time.strftime('%Y%m%d-%H%M%S')}.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, result)
+    console.print(f"saved {path}")
+
+
+def parse_caps(text: str) -> list[tuple[int, int]]:
+    """``'12/48,12/32'`` -> ``[(12, 48), (12, 32)]`` (max_geom_pairs / max_contact_points; -1 = none)."""
+    caps = []
+    for item in text.split(","):
+        pairs, _, points = item.strip().partition("/")
+        try:
+            cap = (int(pairs), int(points))
+        except ValueError:
+            raise FcgError(
+                f"--caps {text}: '{item}' is not PAIRS/POINTS (two integers, -1 for no cap)"
+            ) from None
+        if min(cap) < -1:
+            raise FcgError(f"--caps {text}: '{item}': a cap is -1 (none) or >= 0")
+        caps.append(cap)
+    return caps
+
+
+@app.command("contacts")
+def contacts_command(
+    caps: str = typer.Option("12/48,12/32,12/24,8/48", "--caps", help="caps to replay, PAIRS/POINTS,..."),
+    preset: str = typer.Option("smoke", "--preset", "-p"),
+    overrides: list[str] = typer.Option([], "--set", "-s", help="dotted config override"),
+    dataset: str = typer.Option(None, "--dataset", help="dataset folder; default from the config"),
+    approach_steps: int = typer.Option(
+        400, "--approach-steps", help="steps of the approach + close-and-lift set"
+    ),
+    random_steps: int = typer.Option(150, "--random-steps", help="steps of the random-action set"),
+    out: str = typer.Option(None, "--out", help="JSON output; default runs/bench/contacts-<time>.json"),
+) -> None:
+    """What contact caps would drop: uncapped rollouts, every penetrating contact checked against
+    MJX's two culls replayed for each of --caps (fcg.env.contacts)."""
+    from fcg.config import load_config
+    from fcg.env import make_env
+    from fcg.env.contacts import rollout_cap_losses
+    from fcg.train.trainer import enable_compilation_cache
+    from fcg.utils.atomic import write_json
+
+    cap_list = parse_caps(caps)
+    sets = [*overrides, "env.max_geom_pairs=-1", "env.max_contact_points=-1", "env.noise.enabled=false"]
+    if dataset:
+        sets.append(f"dataset.root={dataset}")
+    cfg = load_config(preset, sets)
+    enable_compilation_cache(cfg.logging.runs_root)
+    if cfg.dataset.root is None:
+        raise FcgError("no dataset: pass --dataset or set dataset.root")
+    with console.status("building the uncapped eval-mode env (one slot per instance)"):
+        from fcg.env.env import load_split
+
+        n = len(load_split(cfg.dataset.root, cfg.eval.split, cfg.dataset.categories))
+        env = make_env(cfg, n, mode="eval")
+    with console.status("compiling and rolling out (the MJX step compiles for minutes on a CPU)"):
+        result = rollout_cap_losses(env, cap_list, approach_steps, random_steps)
+    table = Table(title=f"fcg bench contacts: {n} instances, {env.representation}")
+    for column in (
+        "states",
+        "caps",
+        "active contacts (max / mean)",
+        "dropped by pairs",
+        "dropped by points",
+        "states losing any",
+    ):
+        table.add_column(column, justify="right")
+    for label, row in result.items():
+        for cap, loss in row["caps"].items():
+            table.add_row(
+                label, cap, f"{row['max_active']} / {row['mean_active']:.1f}",
+                f"{loss['dropped_by_pairs']} of {loss['active']}", f"{loss['dropped_by_points']}",
+                f"{100 * loss['states_losing'] / row['states']:.2f} % of {row['states']}",
+            )  # fmt: skip
+    console.print(table)
+    result.update(
+        dataset=str(cfg.dataset.root), overrides=list(overrides), slots_uncapped=result[label]["slots"]
+    )
+    path = Path(
+        out or Path(cfg.logging.runs_root) / "bench" / f"contacts-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json(path, result)
     console.print(f"saved {path}")

@@ -50,8 +50,13 @@ def stack_sdfs(
 
 
 def sdf_query(bank: SdfBank, instance: jnp.ndarray, points: jnp.ndarray) -> jnp.ndarray:
-    """Signed distance of ``points [P, 3]`` (object frame) to instance ``instance`` (scalar int)."""
-    grid = bank.grid[instance]
+    """Signed distance of ``points [P, 3]`` (object frame) to instance ``instance`` (scalar int).
+
+    The 8 corners are gathered from the flattened bank by one index each: ``bank.grid[instance]``
+    would, under the env's vmap, copy each env's whole grid before the lookup (64 x 28 x 64 floats
+    per env and query for the default dataset)."""
+    nx, ny, nz = bank.grid.shape[1:]
+    flat = bank.grid.reshape(-1)
     origin = bank.origin[instance]
     voxel = bank.voxel[instance]
     top = (bank.shape[instance] - 1).astype(points.dtype)
@@ -60,6 +65,7 @@ def sdf_query(bank: SdfBank, instance: jnp.ndarray, points: jnp.ndarray) -> jnp.
     outside = jnp.linalg.norm(coord - clamped, axis=-1) * voxel
     lower = jnp.clip(jnp.floor(clamped), 0.0, jnp.maximum(top - 1.0, 0.0)).astype(jnp.int32)
     frac = clamped - lower
+    base = instance * (nx * ny * nz) + lower[..., 0] * (ny * nz) + lower[..., 1] * nz + lower[..., 2]
     value = jnp.zeros(points.shape[:-1], points.dtype)
     for dx in (0, 1):
         wx = frac[..., 0] if dx else 1.0 - frac[..., 0]
@@ -67,6 +73,6 @@ def sdf_query(bank: SdfBank, instance: jnp.ndarray, points: jnp.ndarray) -> jnp.
             wy = frac[..., 1] if dy else 1.0 - frac[..., 1]
             for dz in (0, 1):
                 wz = frac[..., 2] if dz else 1.0 - frac[..., 2]
-                corner = grid[lower[..., 0] + dx, lower[..., 1] + dy, lower[..., 2] + dz]
+                corner = flat[base + dx * (ny * nz) + dy * nz + dz]
                 value = value + wx * wy * wz * corner
     return value + outside

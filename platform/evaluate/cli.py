@@ -27,7 +27,9 @@ def register(app: typer.Typer) -> None:
             None, "--num-envs", help="parallel envs (default: the run's eval.num_envs; fewer on a CPU)"
         ),
         stage: int = typer.Option(
-            None, "--stage", help="start from this curriculum stage's placements (default: the last = the "
+            None,
+            "--stage",
+            help="start from this curriculum stage's placements (default: the last = the "
             "paper's protocol; 0: the nominal start); written to eval/results-<stage name>.*",
         ),
     ) -> None:
@@ -56,7 +58,14 @@ def register(app: typer.Typer) -> None:
 
             folder = None if dataset is None else resolve_dataset(dataset)
             results = evaluate_run(
-                run, checkpoint, split, attempts, seed, progress=report, dataset=folder, num_envs=num_envs,
+                run,
+                checkpoint,
+                split,
+                attempts,
+                seed,
+                progress=report,
+                dataset=folder,
+                num_envs=num_envs,
                 stage=stage,
             )
         console.print(Markdown(markdown(results)))

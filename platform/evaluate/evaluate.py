@@ -154,7 +154,9 @@ def evaluate_run(
     if outcome.trace is not None:
         meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash,
                 "stage": stages[stage].name}  # fmt: skip
-        paths = write_rollouts(env, outcome.trace, run.rollouts, meta, "eval" + stage_suffix(results["stage"]))
+        paths = write_rollouts(
+            env, outcome.trace, run.rollouts, meta, "eval" + stage_suffix(results["stage"])
+        )
         results["rollouts"] = [str(p.relative_to(run.path)) for p in paths]
     n, s = outcome.counts(env.num_instances)
     reached = np.bincount(outcome.instance, weights=outcome.pregrasp, minlength=env.num_instances)

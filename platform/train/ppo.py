@@ -129,7 +129,9 @@ def init_params(
         actor[-1] = {"w": last["w"] * cfg.actor_output_scale, "b": jnp.zeros_like(last["b"])}
     log_std = jnp.asarray(cfg.init_log_std, jnp.float32)
     if log_std.ndim and log_std.shape != (action_size,):
-        raise ConfigError(f"ppo.init_log_std has {log_std.shape[0]} values; the env's actions have {action_size}")
+        raise ConfigError(
+            f"ppo.init_log_std has {log_std.shape[0]} values; the env's actions have {action_size}"
+        )
     return {
         "actor": actor,
         "log_std": jnp.broadcast_to(log_std, (action_size,)),
