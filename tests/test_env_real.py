@@ -285,3 +285,23 @@ def test_constraint_lift_stage_needs_the_lift(constraint):
     env, reset, step = constraint
     outcome = _first_episodes(env, reset, step, "lift", lambda s: grasp_approach_action(env, s))
     assert not any(success for success, *_ in outcome.values()), outcome
+
+
+@pytest.mark.slow
+def test_contact_cap_replay_on_scripted_grasps(smoke_dataset):
+    """`fcg bench contacts`' rollouts: the scripted grasps touch the hulls with several phalanges;
+    a pair cap of 10 (the hand's 10 phalanx capsules) drops none of them, a cap of 1 pair per hull
+    and a cap of 1 contact point do."""
+    from fcg.env.contacts import rollout_cap_losses
+
+    cfg = smoke_dataset.model_copy(deep=True)
+    cfg.env.noise.enabled = False
+    cfg.env.max_geom_pairs = cfg.env.max_contact_points = -1
+    env = make_env(cfg, NUM_ENVS, mode="eval")
+    grasp = rollout_cap_losses(env, [(10, -1), (1, -1), (-1, 1)], approach_steps=150, random_steps=5)[
+        "stage1_approach_close_lift"
+    ]
+    assert grasp["pregrasp_slots"] >= 2 and grasp["max_active"] > 3, grasp
+    assert grasp["caps"]["10/-1"]["dropped_by_pairs"] == 0
+    assert grasp["caps"]["1/-1"]["dropped_by_pairs"] > 0
+    assert grasp["caps"]["-1/1"]["dropped_by_points"] > 0

@@ -116,8 +116,7 @@ def rollout_cap_losses(
     if env.mode != "eval":
         raise ValueError("rollout_cap_losses needs an eval-mode env (its close-and-lift test)")
     reset, step = jax.jit(env.reset), jax.jit(env.step)
-    state = reset(jax.random.PRNGKey(seed), 0)
-    groups = slot_groups(env.mj_model, np.asarray(state.data._impl.contact.geom)[0])
+    groups = None  # from the first stepped state: a reset's data has not run collision yet
     results = {}
     for label, stage, steps, scripted in (
         ("stage1_approach_close_lift", 0, approach_steps, True),
@@ -142,9 +141,12 @@ def rollout_cap_losses(
             state = step(state, action)
             testing = testing | (state.metrics["pregrasp"] > 0) if scripted else testing
             contact = state.data._impl.contact
+            if groups is None:
+                groups = slot_groups(env.mj_model, np.asarray(contact.geom)[0])
             dist, margin = np.asarray(contact.dist), np.asarray(contact.includemargin)
             xpos = np.asarray(state.data.geom_xpos)
-            for e in range(env.num_envs):
+            fresh = np.asarray(state.done)  # auto-reset: these hold a new episode's uncollided data
+            for e in np.flatnonzero(~fresh):
                 states += 1
                 for c in caps:
                     loss = cap_losses(groups, dist[e], margin[e], xpos[e], rbound[e], *c)
