@@ -108,6 +108,11 @@ class RobotConfig(Section):
     closed_form_ik: bool = Field(
         True, description="IK and |det J| from the UR5e's DH chain when it is the scene's arm (else MJX's)"
     )
+    palm_collision: Literal["box", "capsules"] = Field(
+        "box",
+        description="the palm's collision shape: its box, or a slab of 5 capsules filling it (cheaper in MJX; "
+        "needs env.max_geom_pairs >= 15 or -1, docs/performance.md)",
+    )
     table_min: tuple[float, float] = Field(
         (0.0, -0.6), description="table top x, y extent (world); off it = fell"
     )
@@ -388,6 +393,23 @@ class Config(Section):
     eval: EvalConfig = Field(default_factory=EvalConfig)
     logging: LoggingConfig = Field(default_factory=LoggingConfig)
 
+    @model_validator(mode="after")
+    def _pair_cap_keeps_every_hand_capsule(self) -> Config:
+        """MJX's pair cap ranks a hull's hand-capsule pairs by bounding-sphere gap, which drops
+        touching phalanges when it keeps fewer than all of them (docs/performance.md, "What the
+        contact caps drop": 8 of 10 already lose 2.6 % of the grasp contacts)."""
+        from fcg.robot import hand
+
+        capsules = 2 * len(hand.DIGITS) + (
+            hand.PALM_SLAB_CAPSULES if self.robot.palm_collision == "capsules" else 0
+        )
+        if 0 <= self.env.max_geom_pairs < capsules:
+            raise ValueError(
+                f"env.max_geom_pairs={self.env.max_geom_pairs} would cull touching hand geoms: each object hull "
+                f"meets {capsules} hand capsules (robot.palm_collision={self.robot.palm_collision}); use >= {capsules} or -1"
+            )
+        return self
+
 
 # --------------------------------------------------------------------------- loading
 
@@ -526,7 +548,8 @@ def _describe_validation_error(exc: ValidationError, data: dict[str, Any], sourc
             lines.append(f"unknown key '{dotted}' = {value!r}{hint}")
         else:
             msg = err["msg"].removeprefix("Value error, ")
-            lines.append(f"bad value for '{dotted or '<root>'}' = {value!r}: {msg}")
+            # a check across sections (Config's own validators) names its keys in the message
+            lines.append(f"bad value for '{dotted}' = {value!r}: {msg}" if dotted else msg)
     return f"{source}: " + "; ".join(lines)
 
 

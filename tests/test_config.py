@@ -149,3 +149,14 @@ def test_override_order_does_not_matter():
     a = load_config("smoke", ["dataset.train_per_category=5", "dataset.instances_per_category=6"])
     b = load_config("smoke", ["dataset.instances_per_category=6", "dataset.train_per_category=5"])
     assert a == b and a.dataset.train_per_category == 5
+
+
+@pytest.mark.parametrize(
+    "sets, smallest",
+    [(["env.max_geom_pairs=8"], 10), (["robot.palm_collision=capsules", "env.max_geom_pairs=12"], 15)],
+)
+def test_pair_cap_below_the_hand_capsules_is_refused(sets, smallest):
+    with pytest.raises(ConfigError, match=f"would cull touching hand geoms.*use >= {smallest} or -1"):
+        load_config("smoke", sets)
+    load_config("smoke", [*sets[:-1], f"env.max_geom_pairs={smallest}"])
+    load_config("smoke", [*sets[:-1], "env.max_geom_pairs=-1"])

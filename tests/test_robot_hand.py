@@ -97,3 +97,16 @@ def test_distal_capsule_surface_reaches_tip():
     for i in range(5):
         np.testing.assert_allclose(np.linalg.norm(tips[i] - end[2 * i + 1]), radius[2 * i + 1], atol=1e-12)
         np.testing.assert_allclose(start[2 * i + 1], hand.finger_points(q)["mid"][i], atol=1e-12)
+
+
+def test_palm_slab_fills_the_palm_box_outline():
+    radius, segments = hand.palm_slab(5)
+    hx, hy, hz = hand.PALM_HALF_SIZE
+    starts, ends = np.array([s for s, _ in segments]), np.array([e for _, e in segments])
+    assert radius == hz and len(segments) == 5
+    np.testing.assert_allclose(starts[:, 2] + radius, 0.0, atol=1e-12)  # crests on the palm surface
+    np.testing.assert_allclose([starts[:, 0].min() - radius, ends[:, 0].max() + radius], [-hx, hx])
+    np.testing.assert_allclose([starts[:, 1].min() - radius, starts[:, 1].max() + radius], [-hy, hy])
+    spacing = np.diff(starts[:, 1])
+    groove = radius - np.sqrt(radius**2 - (spacing / 2) ** 2)
+    assert np.all(groove < 0.002), groove  # 1.7 mm between neighbours

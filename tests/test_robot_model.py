@@ -237,3 +237,24 @@ def test_mjx_step_runs_and_matches_cpu():
     assert np.all(np.isfinite(qpos))
     assert qpos[adr + 2] == pytest.approx(data.qpos[adr + 2], abs=1e-3)
     np.testing.assert_allclose(qpos[:6], data.qpos[:6], atol=1e-3)
+
+
+def test_palm_slab_collides_instead_of_the_box_with_the_same_body():
+    """robot.palm_collision=capsules: the box keeps mass and inertia (so the dynamics of a free
+    hand are unchanged) and stops colliding; 5 capsules collide with the object and the table."""
+    models = {
+        palm: S.build_scene(random_hulls(2, 12), RobotConfig(palm_collision=palm)).compile()
+        for palm in ("box", "capsules")
+    }
+    box, slab = models["box"], models["capsules"]
+    body = mujoco.mj_name2id(box, mujoco.mjtObj.mjOBJ_BODY, "palm")
+    np.testing.assert_allclose(slab.body_mass[body], box.body_mass[body])
+    np.testing.assert_allclose(slab.body_inertia[body], box.body_inertia[body])
+    palm_box = mujoco.mj_name2id(slab, mujoco.mjtObj.mjOBJ_GEOM, "palm")
+    assert slab.geom_contype[palm_box] == 0 and slab.geom_conaffinity[palm_box] == 0
+    colliding = [g for g in range(slab.ngeom) if slab.geom_bodyid[g] == body and slab.geom_contype[g]]
+    assert len(colliding) == hand.PALM_SLAB_CAPSULES
+    assert all(slab.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE for g in colliding)
+    box_palm = mujoco.mj_name2id(box, mujoco.mjtObj.mjOBJ_GEOM, "palm")
+    assert slab.geom_contype[colliding[0]] == box.geom_contype[box_palm]
+    assert slab.geom_conaffinity[colliding[0]] == box.geom_conaffinity[box_palm]

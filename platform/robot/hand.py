@@ -52,6 +52,24 @@ PALM_HALF_SIZE = (0.05, 0.0425, 0.015)  # 10 cm wrist -> MCP line, 8.5 cm wide, 
 PALM_CENTER = (0.0, 0.0, -PALM_HALF_SIZE[2])
 WRIST_POS = (-PALM_HALF_SIZE[0], 0.0, -PALM_HALF_SIZE[2])  # centre of the wrist face
 
+PALM_SLAB_CAPSULES = 5  # robot.palm_collision=capsules: the palm's collision slab (palm_slab below)
+
+
+def palm_slab(
+    count: int = PALM_SLAB_CAPSULES,
+) -> tuple[float, list[tuple[tuple[float, ...], tuple[float, ...]]]]:
+    """The palm box as ``count`` parallel capsules along x (radius = half the thickness), filling
+    its outline: crests on the palm surface, outer sides and ends on the box's faces, the edges
+    rounded. MJX collides a capsule with a convex hull far more cheaply than a box (its general
+    convex-convex path; docs/performance.md). Grooves between neighbours: r - sqrt(r^2 - (s/2)^2)
+    deep for spacing s (1.7 mm for 5). Returns ``(radius, [(from, to), ...])`` in the hand frame."""
+    hx, hy, hz = PALM_HALF_SIZE
+    z = PALM_CENTER[2]
+    return hz, [
+        ((-(hx - hz), y, z), (hx - hz, y, z)) for y in np.linspace(-(hy - hz), hy - hz, count).tolist()
+    ]
+
+
 # Finger axes lie 9 mm below the palm surface, so an extended finger's palmar side is flush
 # with the palm. Spacing 19 mm across the 8.5 cm palm (index on the thumb side, -y).
 _FINGER_Z = -0.009

@@ -196,10 +196,18 @@ def _add_hand(spec: mujoco.MjSpec, parent, pos: np.ndarray, rot: np.ndarray, rob
         name="adapter", type=mujoco.mjtGeom.mjGEOM_BOX, pos=plate_center, size=[0.005, 0.035, 0.015],
         contype=0, conaffinity=0, mass=0.0, rgba=[0.2, 0.2, 0.2, 1],
     )  # fmt: skip
+    slab = robot_cfg.palm_collision == "capsules"  # the box keeps the mass and the look either way
     palm.add_geom(
         name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, pos=list(hand.PALM_CENTER), size=list(hand.PALM_HALF_SIZE),
-        mass=PALM_MASS, **_hand_contact(),
+        mass=PALM_MASS, **(dict(_hand_contact(), contype=0, conaffinity=0) if slab else _hand_contact()),
     )  # fmt: skip
+    if slab:
+        radius, segments = hand.palm_slab()
+        for i, (start, end) in enumerate(segments):
+            palm.add_geom(
+                name=f"palm_slab_{i}", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*start, *end], size=[radius, 0, 0],
+                mass=0.0, group=3, **_hand_contact(),
+            )  # fmt: skip
     for digit in hand.DIGITS:
         if digit is hand.THUMB:
             base = palm.add_body(
