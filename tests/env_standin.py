@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
+STANDIN_ARM_KP, STANDIN_ARM_KV = 400.0, 40.0  # position gain and joint damping of the gantry (SI units)
 
 
 def random_hulls(seed: int, k: int, v: int, half_extent) -> np.ndarray:
@@ -40,7 +41,8 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
         name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.02], pos=[0.6, 0.0, top - 0.02],
         contype=1, conaffinity=3,
     )  # fmt: skip
-    # gantry arm: slides x, y, z then hinges z, y, x
+    # gantry arm: slides x, y, z then hinges z, y, x; its own gains (robot.arm_kp/kv are the UR5e's,
+    # 4000 / 150 for links of kilograms, and drive these 0.1 kg links unstable: NaN resets in 10 steps)
     parent = wb.add_body(name="arm_base", pos=[0.0, 0.0, top])
     axes = [("slide", [1, 0, 0]), ("slide", [0, 1, 0]), ("slide", [0, 0, 1]),
             ("hinge", [0, 0, 1]), ("hinge", [0, 1, 0]), ("hinge", [1, 0, 0])]  # fmt: skip
@@ -49,8 +51,8 @@ def build_scene(hulls: np.ndarray, robot_cfg) -> mujoco.MjSpec:
         body = parent.add_body(name=f"arm_link{i}", gravcomp=1.0)
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01], mass=0.1, contype=0, conaffinity=0)
         jtype = mujoco.mjtJoint.mjJNT_SLIDE if kind == "slide" else mujoco.mjtJoint.mjJNT_HINGE
-        body.add_joint(name=f"arm_j{i}", type=jtype, axis=axis, range=list(rng), damping=robot_cfg.arm_kv)
-        kp = robot_cfg.arm_kp
+        body.add_joint(name=f"arm_j{i}", type=jtype, axis=axis, range=list(rng), damping=STANDIN_ARM_KV)
+        kp = STANDIN_ARM_KP
         spec.add_actuator(
             name=f"act_arm_j{i}", target=f"arm_j{i}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
             gaintype=mujoco.mjtGain.mjGAIN_FIXED, gainprm=[kp] + [0] * 9,

@@ -125,7 +125,7 @@ def test_scripted_controller_with_the_robot_scene():
 
 
 @pytest.mark.slow
-def test_random_policy_does_not_reach_grasp_in_200_steps(explicit_env):
+def test_random_policy_does_not_reach_grasp_in_an_episode(explicit_env):
     env, reset, step = explicit_env
     s = reset(jax.random.PRNGKey(1))
     # reset and step return the same pytree (shapes, dtypes): a trainer can lax.scan over steps
@@ -135,11 +135,11 @@ def test_random_policy_does_not_reach_grasp_in_200_steps(explicit_env):
         assert a.shape == b.shape and a.dtype == b.dtype
     key = jax.random.PRNGKey(2)
     any_success = 0.0
-    for t in range(200):
+    for t in range(env.episode_steps):
         key, sub = jax.random.split(key)
         s = step(s, jax.random.uniform(sub, (2, 11), minval=-1.0, maxval=1.0))
         any_success += float(s.metrics["success"].sum())
-        if t < 199:
+        if t < env.episode_steps - 1:
             assert not np.any(np.asarray(s.metrics["timeout"]))
     assert any_success == 0.0
     # ended by the step limit (unless the object fell off) and flagged for bootstrapping
