@@ -6,4 +6,6 @@ T=${T:-170} TAIL=22
 bench_env base-8k --envs 8192
 bench_env cap12-48-8k --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=48
 T=90 bench_env cap12-48-8k-cached --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=48
-bench_env cap8-32-8k --envs 8192 --set env.max_geom_pairs=8 --set env.max_contact_points=32
+# the point cap at 24 (fidelity: docs/performance.md "What the contact caps drop"; the 8/32 row of
+# earlier versions is refused now: a pair cap below the hand's 10 capsules per hull drops touching ones)
+bench_env cap12-24-8k --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=24

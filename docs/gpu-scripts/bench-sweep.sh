@@ -8,4 +8,6 @@ T=60 bench_env cap-8k-cached --envs 8192 $CAP
 bench_env base-8k --envs 8192
 bench_env cap-1k --envs 1024 $CAP
 bench_env cap-16k --envs 16384 $CAP
-T=100 bench_env cap8-32-8k --envs 8192 --set env.max_geom_pairs=8 --set env.max_contact_points=32
+# the point cap at 24 (fidelity: docs/performance.md "What the contact caps drop"; the 8/32 row of
+# earlier versions is refused now: a pair cap below the hand's 10 capsules per hull drops touching ones)
+T=100 bench_env cap12-24-8k --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=24
