@@ -23,7 +23,6 @@ NO_PAIR_CULL = (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)
 class SlotGroups:
     """Static facts of an uncapped model's contact slots (``d.contact.geom``, one row per slot)."""
 
-    geom: np.ndarray  # (S, 2) geom ids of each slot
     pair: np.ndarray  # (S,) index of the slot's geom pair among the model's pairs
     pair_geom: np.ndarray  # (P, 2) geom ids of each pair
     pair_group: np.ndarray  # (P,) collision group of each pair
@@ -35,7 +34,7 @@ def slot_groups(m: mujoco.MjModel, slot_geom: np.ndarray) -> SlotGroups:
     """Group the slots as MJX does: by geom types, mesh ids and condim (priorities as in MuJoCo)."""
     slot_geom = np.asarray(slot_geom, int)
     pairs, slot_pair = np.unique(slot_geom, axis=0, return_inverse=True)
-    keys, condims = [], []
+    keys = []  # (type 1, type 2, mesh 1, mesh 2, condim) per pair
     for g1, g2 in pairs:
         p1, p2 = m.geom_priority[g1], m.geom_priority[g2]
         condim = (
@@ -54,13 +53,11 @@ def slot_groups(m: mujoco.MjModel, slot_geom: np.ndarray) -> SlotGroups:
                 int(condim),
             )
         )
-        condims.append(int(condim))
     unique_keys = sorted(set(keys))
     group = np.array([unique_keys.index(k) for k in keys])
     cullable = np.array([not ({k[0], k[1]} & {int(t) for t in NO_PAIR_CULL}) for k in unique_keys])
-    return SlotGroups(
-        slot_geom, slot_pair.reshape(-1), pairs, group, cullable, np.asarray(condims)[slot_pair.reshape(-1)]
-    )
+    slot_pair = slot_pair.reshape(-1)
+    return SlotGroups(slot_pair, pairs, group, cullable, np.array([k[4] for k in keys])[slot_pair])
 
 
 def cap_losses(
@@ -153,7 +150,7 @@ def rollout_cap_losses(
                     for key, value in loss.items():
                         totals[c][key] += value
                     totals[c]["states_losing"] += (loss["dropped_by_pairs"] + loss["dropped_by_points"]) > 0
-                most_active = max(most_active, int((dist[e] < margin[e]).sum()))
+                most_active = max(most_active, loss["active"])  # the same for every cap
         results[label] = {
             "states": states,
             "slots": int(dist.shape[-1]),
