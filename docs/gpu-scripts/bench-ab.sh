@@ -1,8 +1,10 @@
 # GPU call: the env step before and after a change, side by side on one card (docs/performance.md).
 # Carry [".whl", ".data", ".ab"], where .ab/old is the older tree (the package's folders only):
 #   rm -rf .ab && mkdir -p .ab/old && git archive REV platform dataset_tools viewer setup.py pyproject.toml README.md | tar -x -C .ab/old
-# Rows: the old tree and this tree at 8,192 envs, caps 12/48, then (PARTS=1) this tree with the
-# step's parts timed (--breakdown: ~6 more compiles), in a call of its own. A row took ~115 s in
+# Rows: this tree and the old tree at 8,192 envs, caps 12/48; OPTIONS=1 adds, between the two, this
+# tree with the point cap at 24 and with the palm as capsules (robot.palm_collision=capsules, pair
+# cap 16: the slab's 15 capsules per hull must all fit); PARTS=1 instead times this tree's step
+# parts (--breakdown: ~6 more compiles), in a call of its own. A row took ~115 s in
 # session 4; in session 7 limits of 150 s (rows) and 250 s (parts) killed every row of a call that
 # followed a timed-out training call on the same machine (its eval may still have been running), so
 # the limits are now 270 s per row and 540 s for the parts.
@@ -14,5 +16,10 @@ if [ "${PARTS:-0}" = 1 ]; then
   T=${T_PARTS:-540} TAIL=30 bench_env new-8k-parts --envs 8192 $CAP --breakdown
   exit
 fi
-PYTHONPATH=/tmp/site-old:/tmp/site T=${T_OLD:-270} bench_env old-8k --envs 8192 $CAP
 T=${T_NEW:-270} bench_env new-8k --envs 8192 $CAP
+if [ "${OPTIONS:-0}" = 1 ]; then
+  T=${T_NEW:-270} bench_env new-8k-points24 --envs 8192 --set env.max_geom_pairs=12 --set env.max_contact_points=24
+  T=${T_NEW:-270} bench_env new-8k-slab --envs 8192 --set robot.palm_collision=capsules \
+    --set env.max_geom_pairs=16 --set env.max_contact_points=48
+fi
+PYTHONPATH=/tmp/site-old:/tmp/site T=${T_OLD:-270} bench_env old-8k --envs 8192 $CAP
