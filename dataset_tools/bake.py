@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from fcg.config import DatasetConfig
+from fcg.config import Config, DatasetConfig
 from fcg.dataset_tools import collision as collision_step
 from fcg.dataset_tools.decompose import coacd_params, decompose, mesh_hash
 from fcg.dataset_tools.manifest import GRASPS, instance_dirs, read_meta, sha256_path, write_manifest
@@ -258,21 +258,25 @@ def _readable(folder: Path) -> None:
 # --------------------------------------------------------------------------- generated instances
 
 
-def generated_key(category: str, index: int, split: str, config: DatasetConfig) -> str:
+def generated_key(category: str, index: int, split: str, config: DatasetConfig, grip: Config) -> str:
+    """``grip``: the grip check's config (``fcg.dataset_tools.grip.grip_config``); the grasps depend on it."""
+    from fcg.dataset_tools.grip import grip_settings
+
     return _key("generated", category, index, config.seed, split, source_hash(*STEP_MODULES["generated"]),
-                source_hash(*STEP_MODULES["instance"]), settings(config))  # fmt: skip
+                source_hash(*STEP_MODULES["instance"]), settings(config), grip_settings(grip))  # fmt: skip
 
 
 def split_of(index: int, config: DatasetConfig) -> str:
     return "train" if index < config.train_per_category else "test"
 
 
-def bake_generated(category: str, index: int, config_json: str, root: str) -> dict:
-    """Generate and bake one instance (runs in a worker process)."""
+def bake_generated(category: str, index: int, config_json: str, grip_json: str, root: str) -> dict:
+    """Generate and bake one instance (runs in a worker process); ``grip_json``: the grip check's Config."""
     from fcg.dataset_tools.generators import generate
     from fcg.dataset_tools.grasps import checked_grasps, save_grasps
 
     config = DatasetConfig.model_validate_json(config_json)
+    grip = Config.model_validate_json(grip_json)
     started = time.perf_counter()
     obj = generate(category, index, seed=config.seed)
     split = split_of(index, config)
@@ -287,13 +291,13 @@ def bake_generated(category: str, index: int, config_json: str, root: str) -> di
     }
 
     def write_grasps(path: Path, hulls: np.ndarray) -> dict:
-        grasps, grip = checked_grasps(obj, hulls)
+        grasps, report = checked_grasps(obj, hulls, grip)
         save_grasps(path, grasps)
-        return grip
+        return {**report, "palm_collision": grip.robot.palm_collision}
 
     full = write_instance(
         Path(root) / category / obj.instance_id, obj.mesh, meta, config,
-        generated_key(category, index, split, config), write_grasps,
+        generated_key(category, index, split, config, grip), write_grasps,
     )  # fmt: skip
     return {
         "id": obj.instance_id,
@@ -311,10 +315,16 @@ def _clean_leftovers(root: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None] | None = None) -> dict:
-    """Bake the generated instances of ``config`` (and refresh the manifest). Returns a summary:
-    ``{"root", "baked": [...], "skipped": [...], "failed": {id: reason}, "seconds"}``."""
+def bake_dataset(
+    config: DatasetConfig, progress: Callable[[str, int, int], None] | None = None, run: Config | None = None
+) -> dict:
+    """Bake the generated instances of ``config`` (and refresh the manifest); their grasps are
+    checked with ``run``'s robot (``fcg.dataset_tools.grip.grip_config``; None: the default robot).
+    Returns a summary: ``{"root", "baked": [...], "skipped": [...], "failed": {id: reason}, "seconds"}``."""
     from fcg.dataset_tools.generators import instance_id
+    from fcg.dataset_tools.grip import grip_config
+
+    grip = grip_config(run)
 
     started = time.perf_counter()
     root = dataset_root(config)
@@ -324,7 +334,7 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
     todo, skipped = [], []
     for category, index in wanted:
         folder = root / category / instance_id(category, index)
-        if is_current(folder, generated_key(category, index, split_of(index, config), config)):
+        if is_current(folder, generated_key(category, index, split_of(index, config), config, grip)):
             skipped.append(folder.name)
         else:
             todo.append((category, index))
@@ -340,13 +350,14 @@ def bake_dataset(config: DatasetConfig, progress: Callable[[str, int, int], None
         progress("", done, len(wanted))
     if todo:
         workers = min(config.workers or os.cpu_count() or 1, len(todo))
-        config_json = config.model_dump_json()
+        config_json, grip_json = config.model_dump_json(), grip.model_dump_json()
         # spawn, not fork: the parent runs rich's refresh thread, and forking a threaded process can deadlock
         with ProcessPoolExecutor(
             max_workers=workers, mp_context=multiprocessing.get_context("spawn")
         ) as pool:
             futures = {
-                pool.submit(bake_generated, c, i, config_json, str(root)): instance_id(c, i) for c, i in todo
+                pool.submit(bake_generated, c, i, config_json, grip_json, str(root)): instance_id(c, i)
+                for c, i in todo
             }
             for future in as_completed(futures):
                 name = futures[future]

@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from fcg.config import DatasetConfig, load_config, preset_names
+from fcg.config import Config, DatasetConfig, load_config, preset_names
 from fcg.errors import DatasetError
 
 app = typer.Typer(no_args_is_help=True, help="Build, import, check and inspect object datasets.")
@@ -26,16 +26,23 @@ SETS = typer.Option([], "--set", "-s", help="dotted override, e.g. dataset.sdf.r
 NAME = typer.Option(None, "--name", "--dataset", help="dataset name (folder under $FCG_HOME/datasets)")
 
 
-def _resolve(
+def _resolve_run(
     preset: str, overrides: list[str], name: str | None, categories: list[str] | None = None
-) -> DatasetConfig:
-    """The dataset section of preset + ``--set`` overrides (+ the --name / --categories shorthands)."""
+) -> Config:
+    """Preset + ``--set`` overrides (+ the --name / --categories shorthands of the dataset section)."""
     sets = list(overrides)
     if name:
         sets.append(f"dataset.name={name}")
     if categories:
         sets.append(f"dataset.categories=[{','.join(categories)}]")
-    return load_config(preset, sets).dataset
+    return load_config(preset, sets)
+
+
+def _resolve(
+    preset: str, overrides: list[str], name: str | None, categories: list[str] | None = None
+) -> DatasetConfig:
+    """The dataset section of :func:`_resolve_run`."""
+    return _resolve_run(preset, overrides, name, categories).dataset
 
 
 @app.command()
@@ -45,7 +52,8 @@ def bake(
     name: str = NAME,
     categories: list[str] = typer.Option(None, "--categories", "-c", help="only these categories"),
 ) -> None:
-    """Generate and bake the dataset (a no-op for instances that are up to date)."""
+    """Generate and bake the dataset (a no-op for instances that are up to date). The grasps are
+    checked with the preset's robot (--set robot.palm_collision=capsules: a dataset for that palm)."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -58,7 +66,8 @@ def bake(
     from fcg.dataset_tools.bake import bake_dataset
     from fcg.dataset_tools.paths import dataset_root
 
-    config = _resolve(preset, overrides, name, categories)
+    run = _resolve_run(preset, overrides, name, categories)
+    config = run.dataset
     console.print(f"dataset [bold]{config.name}[/] at {dataset_root(config)}")
     columns = (
         TextColumn("{task.description}"),
@@ -73,7 +82,7 @@ def bake(
         def report(instance: str, done: int, total: int) -> None:
             bar.update(task, completed=done, total=total, description=f"baking {instance}".strip())
 
-        summary = bake_dataset(config, report)
+        summary = bake_dataset(config, report, run)
     console.print(
         f"baked {len(summary['baked'])}, up to date {len(summary['skipped'])}, "
         f"imported re-baked {len(summary['rebaked_imported'])}, failed {len(summary['failed'])} in {summary['seconds']:.1f} s"

@@ -70,6 +70,40 @@ class ReachResult:
     dhj: float  # mean joint error at that step, rad
 
 
+# What the grip check reads from its config (GripScene, hold_test, reach_test, heavy_mass): the
+# bake keys each instance's grasps on these values and records the palm shape with them. ``robot``
+# is taken whole (build_scene reads most of it). The MJX contact caps that _apply_physics_options
+# also writes (env.max_geom_pairs, env.max_contact_points) are custom numerics CPU MuJoCo ignores.
+GRIP_FIELDS = (
+    "robot",
+    "env.mass", "env.control_dt", "env.substeps", "env.solver_iterations", "env.ls_iterations",
+    "env.init.near_offset", "env.episode_steps",
+    "reward.v_hand_linear", "reward.v_hand_angular", "reward.v_finger",
+    "reward.threshold_position", "reward.threshold_rotation", "reward.threshold_joints",
+    "eval.close_steps", "eval.lift_steps", "eval.lift_height", "eval.lift_fraction", "eval.index_tolerance",
+)  # fmt: skip
+CPU_IGNORED_FIELDS = ("env.max_geom_pairs", "env.max_contact_points")
+
+
+def grip_config(run: Config | None = None) -> Config:
+    """The config the bake's grip check runs with: the run's robot (palm collision shape, gains, arm)
+    in the paper's env, reward and eval settings. A preset's other choices (the smoke preset's
+    100-step episodes, the contact caps) are CPU or GPU conveniences, not another task, so they do
+    not change which grasp a dataset gets."""
+    return Config() if run is None else Config(robot=run.robot)
+
+
+def grip_settings(config: Config) -> dict:
+    """``GRIP_FIELDS`` of ``config`` as plain JSON values, by dotted path (part of the bake keys)."""
+    settings = {}
+    for path in GRIP_FIELDS:
+        value = config
+        for name in path.split("."):
+            value = getattr(value, name)
+        settings[path] = value.model_dump(mode="json") if hasattr(value, "model_dump") else value
+    return settings
+
+
 def heavy_mass(category: str, config: Config) -> float:
     """The heavy end of the category's mass distribution: mean + clip_sigma * std (SPEC.md)."""
     mass = config.env.mass

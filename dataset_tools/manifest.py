@@ -51,6 +51,23 @@ def read_meta(folder: Path) -> dict:
         raise DatasetError(f"{folder / 'meta.json'}: unreadable ({exc})") from None
 
 
+def grip_palm(grip: dict) -> str:
+    """The palm collision shape (``robot.palm_collision``) a grip report was made with; reports
+    from before the bake recorded it (session 8) were all made with the box palm."""
+    return grip.get("palm_collision", "box")
+
+
+def grip_palms(root: Path) -> set[str]:
+    """The palm shapes the grasps of the dataset at ``root`` were checked with (its manifest)."""
+    try:
+        instances = json.loads((Path(root) / MANIFEST).read_text())["instances"].values()
+    except (OSError, json.JSONDecodeError, KeyError) as exc:
+        raise DatasetError(f"{Path(root) / MANIFEST}: unreadable ({exc})") from None
+    return {entry["grip_palm"] for entry in instances if "grip_palm" in entry} | {
+        "box" for entry in instances if "grip_ok" in entry and "grip_palm" not in entry
+    }
+
+
 def build_manifest(root: Path, name: str, settings: dict) -> dict:
     """The manifest of what is on disk now; ``settings`` records the collision and SDF settings."""
     instances: dict[str, dict] = {}
@@ -64,7 +81,11 @@ def build_manifest(root: Path, name: str, settings: dict) -> dict:
             "source": meta["source"],
             "path": f"{folder.parent.name}/{folder.name}",
             "artifacts": {f: sha256_path(folder / f) for f in files},
-            **({"grip_ok": bool(meta["grip"]["ok"])} if "grip" in meta else {}),
+            **(
+                {"grip_ok": bool(meta["grip"]["ok"]), "grip_palm": grip_palm(meta["grip"])}
+                if "grip" in meta
+                else {}
+            ),
         }
         splits.setdefault(meta["split"], []).append(folder.name)
     categories = sorted({entry["category"] for entry in instances.values()})

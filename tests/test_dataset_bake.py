@@ -291,3 +291,37 @@ def test_annotated_opening_on_an_import_is_used_by_the_next_bake(baked):
     assert meta["parts"]["handle_opening_center"] == [0.0, 0.0, 0.0]
     assert "handle_opening_center" in meta["collision"]["parts_inside_collision"]  # a solid box: covered
     assert rebake_imported(config) == []
+
+
+def test_a_bake_for_another_palm_checks_the_grasps_with_it(baked, tmp_path, capsys):
+    """The grasps depend on the robot they are checked with (``robot.palm_collision``): the bake
+    keys and records the palm, and a run with another palm is warned; the contact caps (MJX only)
+    leave a bake as it is."""
+    from rich.console import Console
+
+    from fcg.config import Config
+    from fcg.dataset_tools.bake import generated_key
+    from fcg.dataset_tools.manifest import grip_palms
+    from fcg.train.trainer import warn_grip_palm
+
+    config, root, _ = baked
+    capped = Config().model_copy(update={"env": Config().env.model_copy(update={"max_contact_points": 24})})
+    assert bake_dataset(config, run=capped)["baked"] == []
+    assert grip_palms(root) == {"box"}
+    slab = Config().model_copy(
+        update={"robot": Config().robot.model_copy(update={"palm_collision": "capsules"})}
+    )
+    assert generated_key("drill", 0, "train", config, slab) != generated_key(
+        "drill", 0, "train", config, Config()
+    )
+    slab_root = tmp_path / "slab"
+    summary = bake_dataset(tiny_config(slab_root, instances_per_category=1), run=slab)
+    assert [b["id"] for b in summary["baked"]] == ["drill_000"]
+    meta = json.loads((slab_root / "drill" / "drill_000" / "meta.json").read_text())
+    assert meta["grip"]["palm_collision"] == "capsules"
+    assert grip_palms(slab_root) == {"capsules"}
+    console = Console(record=True, width=300)
+    warn_grip_palm(slab_root, "box", console)
+    assert "checked with the capsules palm" in console.export_text()
+    warn_grip_palm(slab_root, "capsules", console := Console(record=True))
+    assert console.export_text() == ""

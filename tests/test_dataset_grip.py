@@ -154,3 +154,47 @@ def test_score_prefers_reached_then_held_then_risen_then_the_smaller_index_shift
         (True, True, 0.1, 0.01), (False, True, 0.1, 0.05), (False, True, 0.0, 0.001), (False, True, 0.0, 0.01),
         (True, False, 0.1, 0.01), (False, False, 0.1, 0.05)
     ]  # fmt: skip
+
+
+class _Reads:
+    """A config stand-in that records the dotted path of every field read through it (a section is
+    wrapped in turn; ``robot`` is handed out whole, as GRIP_FIELDS keys it whole)."""
+
+    def __init__(self, value, path: str, log: set):
+        self._value, self._path, self._log = value, path, log
+
+    def __getattr__(self, name):
+        from pydantic import BaseModel
+
+        value, path = getattr(self._value, name), f"{self._path}{name}"
+        if path == "robot" or not isinstance(value, BaseModel):
+            self._log.add(path)
+            return value
+        return _Reads(value, path + ".", self._log)
+
+
+def test_grip_fields_cover_every_config_read_of_the_grip_check():
+    """The bake keys grasps on GRIP_FIELDS: a field the check reads but the key misses would leave
+    stale grasps after a config change. Both tests run once on the box, through a recording config."""
+    log: set = set()
+    cfg = _Reads(Config(), "", log)
+    scene = grip.GripScene(BOX, grip.heavy_mass("mug", cfg), cfg)
+    grip.hold_test(scene, np.array([0.0, 0.0, 0.2]), PALM_DOWN, OPEN, 0.3)
+    grip.reach_test(scene, np.array([0.0, 0.0, 0.2]), PALM_DOWN, OPEN)
+    grip._score(grip.GripReport(grip.hold_test(scene, (0, 0, 0.2), PALM_DOWN, OPEN, 0.3),
+                                grip.reach_test(scene, (0, 0, 0.2), PALM_DOWN, OPEN)), cfg)  # fmt: skip
+    covered = (*grip.GRIP_FIELDS, *grip.CPU_IGNORED_FIELDS)
+    assert {p for p in log if not any(p == f or p.startswith(f + ".") for f in covered)} == set()
+    assert {"robot", "env.substeps", "eval.close_steps", "reward.threshold_joints"} <= log
+
+
+def test_grip_config_takes_the_run_robot_and_the_paper_settings():
+    run = Config().model_copy(update={
+        "robot": Config().robot.model_copy(update={"palm_collision": "capsules"}),
+        "env": Config().env.model_copy(update={"episode_steps": 100, "max_contact_points": 24}),
+    })  # fmt: skip
+    settings = grip.grip_settings(grip.grip_config(run))
+    assert settings["robot"]["palm_collision"] == "capsules"
+    assert settings["env.episode_steps"] == Config().env.episode_steps != 100
+    assert settings == grip.grip_settings(grip.grip_config(run.model_copy(update={"seed": 7})))
+    assert settings != grip.grip_settings(grip.grip_config(None))

@@ -71,6 +71,19 @@ def enable_compilation_cache(runs_root: str | Path) -> Path:
     return folder
 
 
+def warn_grip_palm(data_root: Path, palm: str, console: Console) -> None:
+    """Warn when the dataset's grasps were checked with another palm collision shape than the run's:
+    a grasp that holds with one palm may not with the other (docs/dataset.md, "Grip check")."""
+    from fcg.dataset_tools.manifest import grip_palms
+
+    palms = grip_palms(data_root)
+    if palms and palms != {palm}:
+        console.print(
+            f"[yellow]warning: the grasps of {data_root} were checked with the {'/'.join(sorted(palms))} "
+            f"palm, this run collides with the {palm} palm (re-bake with --set robot.palm_collision={palm})[/yellow]"
+        )
+
+
 def instance_names(env) -> list[str]:
     """Names of the env's instances: ``env.instance_names``, else ``env.instances[i].name``."""
     if hasattr(env, "instance_names"):
@@ -220,6 +233,8 @@ def train(
             f"[yellow]warning: {data_root} has hash {data_hash}, the run trained on "
             f"{trained_on} until now: it continues on the changed dataset[/yellow]"
         )
+    if config.env.kind == "mjx":
+        warn_grip_palm(data_root, config.robot.palm_collision, console)
     run.update_meta(device=device_description(), devices=mesh.size, dataset_hash=data_hash)
     steps_per_update = cfg.num_envs * cfg.rollout_steps
     total_updates = math.ceil(cfg.total_env_steps / steps_per_update)
