@@ -8,7 +8,7 @@ import pytest
 from fcg.config import load_config
 from fcg.evaluate.protocol import run_attempts
 from fcg.evaluate.stats import summarize_rate, wald_interval, wald_reliable, wilson_interval
-from fcg.evaluate.table import markdown, split_results
+from fcg.evaluate.table import markdown, split_results, start_results
 from fcg.train.toy import ToyReachEnv
 
 
@@ -83,3 +83,21 @@ def test_protocol_gives_every_object_exactly_n_attempts():
     n, s = out.counts(env.num_instances)
     assert n.tolist() == [5] * 6 and s.tolist() == [0] * 6
     assert np.all(out.steps == 10)  # nobody ended early
+    assert np.all(out.start == -1)  # the toy env has no start pose classes
+
+
+def test_by_start_pose_splits_the_attempts_by_how_the_object_lay():
+    success = np.array([1, 1, 0, 0, 0, 1, 0, 0], bool)
+    pregrasp = np.array([1, 1, 1, 0, 0, 1, 1, 0], bool)
+    start = np.array([0, 0, 0, 1, 1, 2, 2, 2])
+    out = start_results(success, pregrasp, start, ("upright", "left side", "right side", "never drawn"))
+    assert list(out) == ["upright", "left side", "right side"]  # a class without attempts is left out
+    assert (out["upright"]["success"]["n"], out["upright"]["success"]["successes"]) == (3, 2)
+    assert out["left side"]["success"]["rate"] == 0.0 and out["left side"]["pregrasp_rate"] == 0.0
+    assert out["right side"]["pregrasp_rate"] == pytest.approx(2 / 3)
+    results = _results()
+    results["splits"]["train"]["by_start"] = out
+    lines = markdown(results).splitlines()
+    row = lines.index("| object lies | attempts | success | pre-grasp reached |")
+    assert lines[row + 2].startswith("| upright | 3 | 66.7 ± ") and lines[row + 2].endswith("| 100.0 % |")
+    assert lines[row + 3].startswith("| left side | 2 | 0.0 ± 0.0 †")

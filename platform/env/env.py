@@ -172,6 +172,9 @@ def _apply_physics_options(spec: mujoco.MjSpec, cfg: Config) -> None:
             spec.add_numeric(name=name, data=[value])
 
 
+START_SIDES = ("upright", "left side", "right side")  # a 'full' placement's object rolls (info['init_side'])
+
+
 class Env:
     """The batched env over ``instances`` (all share K hulls of V vertices).
 
@@ -180,6 +183,8 @@ class Env:
     default to the last curriculum stage, and the explicit representation runs the close-and-lift
     test once the pre-grasp is reached.
     """
+
+    start_sides = START_SIDES  # what the eval's "by start pose" table names info['init_side'] by
 
     def __init__(self, config: Config, instances: list[Instance], num_envs: int, scene_fn=None, mode="train"):
         if mode not in ("train", "eval"):
@@ -593,7 +598,7 @@ class Env:
             "mass": mass,
             "finger_target": ctrl[self.hand_act],
             "truncated": jnp.zeros((), bool),
-            "init_side": side,  # 0 upright, 1 on its left side, 2 on its right side
+            "init_side": side,  # index into START_SIDES (a 'full' placement's; the others stand upright)
             **self._grasp_test_info(),
         }
         q = self._quantities(model, d, info)

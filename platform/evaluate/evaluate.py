@@ -15,7 +15,7 @@ from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import ConfigError, RunError
 from fcg.evaluate.protocol import run_attempts
 from fcg.evaluate.rollouts import write_rollouts
-from fcg.evaluate.table import split_results, write_results
+from fcg.evaluate.table import split_results, start_results, write_results
 from fcg.runs.registry import Registry, Run
 from fcg.train import ppo
 from fcg.train.checkpoint import list_checkpoints, load_checkpoint
@@ -161,6 +161,7 @@ def evaluate_run(
     n, s = outcome.counts(env.num_instances)
     reached = np.bincount(outcome.instance, weights=outcome.pregrasp, minlength=env.num_instances)
     names, (categories, cat_index) = instance_names(env), instance_categories(env)
+    sides = getattr(env, "start_sides", ()) if stages[stage].placement == "full" else ()
     for name in splits:  # an env of one split holds only that split's objects
         members = (
             np.flatnonzero(np.asarray(env.instance_splits) == name)
@@ -171,5 +172,10 @@ def evaluate_run(
             n[members], s[members], int(reached[members].sum()), [names[i] for i in members],
             np.asarray(cat_index)[members], categories,
         )  # fmt: skip
+        if sides:
+            mine = np.isin(outcome.instance, members)
+            results["splits"][name]["by_start"] = start_results(
+                outcome.success[mine], outcome.pregrasp[mine], outcome.start[mine], sides
+            )
     write_results(run.eval_dir, results, "results" + stage_suffix(results["stage"]))
     return results

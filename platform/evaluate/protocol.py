@@ -32,12 +32,14 @@ from fcg.errors import FcgError
 
 @dataclass
 class Attempts:
-    """Per-attempt outcomes: instance index, success, pre-grasp reached, steps used."""
+    """Per-attempt outcomes: instance index, success, pre-grasp reached, steps used, and the start
+    pose class (the env's ``info['init_side']``: an index into its ``START_SIDES``; -1 without)."""
 
     instance: np.ndarray
     success: np.ndarray
     pregrasp: np.ndarray
     steps: np.ndarray
+    start: np.ndarray
     trace: dict[str, np.ndarray] | None = None  # first batch, first slots: see make_batch_runner
 
     def counts(self, num_instances: int) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +56,7 @@ def make_batch_runner(
     steps: int,
     record: tuple[int, ...] = (),
 ):
-    """A jitted ``rng -> (instance, success, pregrasp, steps, trace)`` that plays one attempt per
+    """A jitted ``rng -> (instance, success, pregrasp, steps, start, trace)`` that plays one attempt per
     slot; ``act(obs, key)`` gives the actions (the key is for baselines that act at random).
 
     ``record`` (slot indices; envs with ``trace_frame``) also returns the per-step ``trace`` of those
@@ -70,6 +72,7 @@ def make_batch_runner(
         state = env.reset(k_reset, stage)
         n = state.reward.shape[0]
         instance = state.info["instance_id"]
+        start = state.info.get("init_side", jnp.full(n, -1, jnp.int32))
         init = (state, jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, bool), jnp.zeros(n, jnp.int32))
 
         def body(carry, key):
@@ -93,7 +96,7 @@ def make_batch_runner(
         (state, finished, success, pregrasp, used), trace = jax.lax.scan(
             body, init, jax.random.split(k_act, steps)
         )
-        return instance, success & finished, pregrasp, used, trace
+        return instance, success & finished, pregrasp, used, start, trace
 
     return jax.jit(run)
 
@@ -123,7 +126,9 @@ def run_attempts(
     runner = make_batch_runner(env, act, stage, steps, slots)
     parts, trace = [], None
     for b in range(batches):
-        instance, success, pregrasp, used, batch_trace = jax.device_get(runner(jax.random.fold_in(rng, b)))
+        instance, success, pregrasp, used, start, batch_trace = jax.device_get(
+            runner(jax.random.fold_in(rng, b))
+        )
         if b == 0 and record:
             trace = {k: np.asarray(v) for k, v in batch_trace.items()}
             trace["instance"], trace["steps"] = (
@@ -136,10 +141,15 @@ def run_attempts(
                 "eval env broke the protocol's contract: slot i must hold instance i % num_instances"
             )
         keep = np.arange(env.num_envs) // num_instances < attempts - b * per_batch  # no surplus attempts
-        parts.append([np.asarray(x)[keep] for x in (instance, success, pregrasp, used)])
+        parts.append([np.asarray(x)[keep] for x in (instance, success, pregrasp, used, start)])
         if progress is not None:
             progress(b + 1, batches)
-    instance, success, pregrasp, used = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    instance, success, pregrasp, used, start = (np.concatenate([p[i] for p in parts]) for i in range(5))
     return Attempts(
-        instance.astype(int), success.astype(bool), pregrasp.astype(bool), used.astype(int), trace
+        instance.astype(int),
+        success.astype(bool),
+        pregrasp.astype(bool),
+        used.astype(int),
+        start.astype(int),
+        trace,
     )

@@ -7,12 +7,16 @@
      "interval_methods": {"table": "wald", "also": "wilson"},
      "splits": {"train": {"categories": {"drill": cell, ..., "all": cell},
                           "instances": {"drill_00": cell, ...},
-                          "pregrasp_rate": float}, "test": {...}}}
+                          "pregrasp_rate": float,
+                          "by_start": {"upright": {"success": cell, "pregrasp_rate": float}, ...}},
+                "test": {...}}}
 
 where a cell is :func:`fcg.evaluate.stats.summarize_rate`'s dict (n, successes, rate,
 wald_half_width, wilson_low, wilson_high, wald_reliable). The Markdown table shows
 ``mean +- half-width`` in percent per category and for all of them, train and test columns,
 as the paper's Tables; a dagger marks cells where the normal approximation is unreliable.
+``by_start`` (attempts from a 'full' placement only) splits the attempts by how the object lay at
+the start (the env's ``START_SIDES``).
 """
 
 from __future__ import annotations
@@ -51,6 +55,26 @@ def split_results(
         },
         "pregrasp_rate": pregrasp / max(int(attempts.sum()), 1),
     }  # fmt: skip
+
+
+def start_results(
+    success: np.ndarray,
+    pregrasp: np.ndarray,
+    start: np.ndarray,
+    names: tuple[str, ...],
+    confidence: float = 0.95,
+) -> dict[str, Any]:
+    """Success cell and pre-grasp rate of the attempts of each start pose class (``start`` indexes
+    ``names``): where a policy fails, e.g. only on the objects that lie on their side."""
+    out = {}
+    for i, name in enumerate(names):
+        mask = np.asarray(start) == i
+        if mask.any():
+            out[name] = {
+                "success": summarize_rate(int(np.sum(success[mask])), int(mask.sum()), confidence),
+                "pregrasp_rate": float(np.mean(pregrasp[mask])),
+            }
+    return out
 
 
 def _label(category: str) -> str:
@@ -126,6 +150,11 @@ def markdown(results: dict[str, Any]) -> str:
     ]
     lines += _category_rows(categories, columns, splits, _wilson)
     for s in columns:
+        if splits[s].get("by_start"):
+            lines += ["", f"By start pose ({s}):", "", "| object lies | attempts | success | pre-grasp reached |",
+                      "|---|---|---|---|"]  # fmt: skip
+            lines += [f"| {name} | {c['success']['n']} | {_cell(c['success'])} | {100 * c['pregrasp_rate']:.1f} % |"
+                      for name, c in splits[s]["by_start"].items()]  # fmt: skip
         lines += ["", f"Per object ({s}), pre-grasp reached in {100 * splits[s]['pregrasp_rate']:.1f} % of attempts:", "",
                   "| object | success |", "|---|---|"]  # fmt: skip
         lines += [f"| {name} | {_cell(cell)} |" for name, cell in splits[s]["instances"].items()]
