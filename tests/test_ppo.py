@@ -1,5 +1,7 @@
 """PPO building blocks against float64 references, and the jitted update lowering the loss."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -187,3 +189,51 @@ def test_init_log_std_per_action_dimension():
         ppo.init_train_state(jax.random.PRNGKey(0), 6, 7, 3, PPOConfig(**base, init_log_std=[0.0, 0.0]))
     with pytest.raises(ValidationError, match="must be <= 2"):
         PPOConfig(**base, init_log_std=[0.0, 2.5, 0.0])
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass
+class _CountingState:
+    obs: jax.Array
+    privileged_obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    info: dict
+    metrics: dict
+
+
+class _FixedLengthEnv:
+    """Env i plays instance i; its episodes last ``LENGTHS[i]`` steps and succeed iff ``SUCCEEDS[i]``."""
+
+    LENGTHS, SUCCEEDS = jnp.array([2, 5]), jnp.array([True, False])
+    num_instances, obs_size, privileged_obs_size, action_size = 2, 1, 1, 1
+
+    def _state(self, t, done):
+        zeros = jnp.zeros((2, 1))
+        info = {"t": t, "instance_id": jnp.arange(2), "truncated": jnp.zeros(2, bool)}
+        return _CountingState(zeros, zeros, jnp.zeros(2), done, info,
+                              {"success": (done & self.SUCCEEDS).astype(jnp.float32)})  # fmt: skip
+
+    def reset(self, rng, stage):
+        return self._state(jnp.zeros(2, jnp.int32), jnp.zeros(2, bool))
+
+    def step(self, state, action):
+        t = state.info["t"] + 1
+        done = t >= self.LENGTHS
+        return self._state(jnp.where(done, 0, t), done)
+
+
+def test_episode_statistics_leave_out_each_envs_first_episode():
+    """All envs start their first episode at once (a fresh or resumed run), so the first rollouts
+    would see only the short (here: the successful) ones end: those first episodes are not counted."""
+    cfg = PPOConfig(num_envs=2, rollout_steps=10, num_minibatches=1, update_epochs=1, hidden_sizes=[4])
+    env = _FixedLengthEnv()
+    update = jax.jit(ppo.make_update(env, cfg, privileged_critic=False))
+    state = ppo.init_train_state(jax.random.PRNGKey(0), 1, 1, 1, cfg)
+    carry = ppo.start_carry(env, jax.random.PRNGKey(1), 0)
+    state, carry, stats = update(state, carry, jnp.float32(0))
+    # ended in steps 1-10: env 0 at 2, 4, 6, 8, 10 (the first not counted), env 1 at 5 and 10
+    assert stats["instance_episodes"].tolist() == [4, 1] and stats["instance_successes"].tolist() == [4, 0]
+    assert float(stats["episode_length_sum"]) == 4 * 2 + 5
+    state, carry, stats = update(state, carry, jnp.float32(0))
+    assert stats["instance_episodes"].tolist() == [5, 2] and stats["instance_successes"].tolist() == [5, 0]

@@ -365,11 +365,17 @@ def sgd_epochs(
 
 
 class RolloutCarry(NamedTuple):
-    """What persists between updates besides the learner: env state and episode accumulators."""
+    """What persists between updates besides the learner: env state and episode accumulators.
+
+    ``counted``: the env's current episode enters the episode statistics (success, return, length,
+    the curriculum's windows). An env's first episode after :func:`start_carry` does not: every env
+    began it at the same step, so the first rollouts would see only the episodes that ended early,
+    the successful ones (a fresh or resumed run logged 40-96 % success for a policy at 1.5 %)."""
 
     env_state: Any
     episode_return: jax.Array
     episode_length: jax.Array
+    counted: jax.Array
 
 
 def critic_input(env_state, privileged: bool) -> jax.Array:
@@ -422,8 +428,11 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True, layout=None
             "truncated": next_state.info["truncated"], "instance": state.info["instance_id"],
             "success": next_state.metrics["success"], "ep_return": jnp.where(done, ep_return, 0.0),
             "ep_length": jnp.where(done, ep_length, 0), "metrics": next_state.metrics,
+            "counted": done & carry.counted,
         }  # fmt: skip
-        new_carry = RolloutCarry(next_state, jnp.where(done, 0.0, ep_return), jnp.where(done, 0, ep_length))
+        new_carry = RolloutCarry(
+            next_state, jnp.where(done, 0.0, ep_return), jnp.where(done, 0, ep_length), carry.counted | done
+        )
         return (new_carry, train_state, rng), out
 
     def update(train_state: TrainState, carry: RolloutCarry, progress: jax.Array):
@@ -456,7 +465,7 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True, layout=None
             train_state = train_state._replace(
                 value_stats=stats_update(train_state.value_stats, batch.target[:, None])
             )
-        done = traj["done"].astype(jnp.float32)
+        done = traj["counted"].astype(jnp.float32)  # the episodes that ended and enter the statistics
         inst = traj["instance"].reshape(-1)
         stats = {
             **parts,
@@ -467,8 +476,8 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True, layout=None
             "instance_successes": jax.ops.segment_sum(
                 (done * traj["success"]).reshape(-1), inst, num_instances
             ),
-            "episode_return_sum": traj["ep_return"].sum(),
-            "episode_length_sum": traj["ep_length"].sum().astype(jnp.float32),
+            "episode_return_sum": (done * traj["ep_return"]).sum(),
+            "episode_length_sum": (done * traj["ep_length"]).sum(),
             "metrics": jax.tree.map(jnp.mean, traj["metrics"]),
         }
         return train_state, carry, stats
@@ -479,7 +488,9 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True, layout=None
 def start_carry(env, rng: jax.Array, stage: int) -> RolloutCarry:
     state = env.reset(rng, stage)
     zeros = jnp.zeros(state.reward.shape, jnp.float32)
-    return RolloutCarry(state, zeros, jnp.zeros(state.reward.shape, jnp.int32))
+    return RolloutCarry(
+        state, zeros, jnp.zeros(state.reward.shape, jnp.int32), jnp.zeros(state.reward.shape, bool)
+    )
 
 
 def set_stage(carry: RolloutCarry, stage: int) -> RolloutCarry:
