@@ -370,7 +370,7 @@ class RolloutCarry(NamedTuple):
     ``counted``: the env's current episode enters the episode statistics (success, return, length,
     the curriculum's windows). An env's first episode after :func:`start_carry` does not: every env
     began it at the same step, so the first rollouts would see only the episodes that ended early,
-    the successful ones (a fresh or resumed run logged 40-96 % success for a policy at 1.5 %)."""
+    the successful ones (GPU run 3's resumes logged 41-96 % success for a policy at 1.5-15 %)."""
 
     env_state: Any
     episode_return: jax.Array
