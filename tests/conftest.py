@@ -1,5 +1,6 @@
 """Shared test fixtures. Tests write only under tmp_path; JAX runs on the CPU."""
 
+import ctypes.util
 import os
 
 import pytest
@@ -8,6 +9,9 @@ import fcg  # noqa: F401  (sets the CPU XLA flag before JAX starts; see platform
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MPLBACKEND", "Agg")
+if ctypes.util.find_library("OSMesa"):  # make system-deps; mujoco fixes its GL backend at its first import
+    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 
 
 @pytest.fixture(autouse=True, scope="session")

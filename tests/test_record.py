@@ -335,3 +335,33 @@ def test_capsule_mesh_is_a_closed_capsule():
     np.testing.assert_allclose(dist, 0.01, atol=1e-12)  # every vertex on the capsule surface
     exact = np.pi * 0.01**2 * 0.06 + 4 / 3 * np.pi * 0.01**3
     assert 0.9 * exact < mesh.volume < exact
+
+
+def test_filmstrip_renders_frames_of_one_episode(tmp_path, capsys):
+    """``fcg view FILE --png OUT``: the recording's own scene, rendered offscreen at evenly spread
+    steps (first and last included), tiles side by side; the poses move, so the tiles differ."""
+    from PIL import Image
+
+    from fcg.cli import main
+    from fcg.robot.render import RenderError
+    from fcg.viewer.filmstrip import frame_steps, render_filmstrip
+
+    assert frame_steps(6, 3) == [0, 2, 5] and frame_steps(2, 6) == [0, 1] and frame_steps(1, 4) == [0]
+    model = scene_model()
+    path = _write(tmp_path / "ep.mcap", model, [_simulate(model, 6, seed=0), _simulate(model, 4, seed=2)])
+    try:
+        out = render_filmstrip(path, tmp_path / "strip.png", episode=1, frames=3, width=160, height=120)
+    except RenderError as exc:
+        pytest.skip(f"no offscreen GL here: {exc}")
+    strip = np.asarray(Image.open(out).convert("RGB"))
+    assert strip.shape == (120, 480, 3)
+    first, last = strip[20:, :160].astype(int), strip[20:, 320:].astype(int)  # below the step label
+    assert np.abs(first - last).mean() > 0.5  # the arm moved between step 1 and step 4
+    assert strip.std() > 10  # a scene was drawn, not a blank tile
+    with pytest.raises(RecordingError, match="no episode 2"):
+        render_filmstrip(path, tmp_path / "bad.png", episode=2)
+    assert not (tmp_path / "bad.png").exists()
+    with pytest.raises(SystemExit) as info:
+        main(["view", str(path), "--png", str(tmp_path / "cli.png"), "--frames", "2"])
+    assert info.value.code in (0, None)
+    assert Image.open(tmp_path / "cli.png").size == (800, 300)

@@ -19,11 +19,26 @@ def view(
     root: str = typer.Option(
         "runs", "--root", envvar="FCG_RUNS", help="runs folder, for a RUN given by id or name"
     ),
+    png: Path = typer.Option(
+        None, "--png", help="write a strip of frames of one episode to this PNG instead of serving"
+    ),
+    episode: int = typer.Option(0, "--episode", help="with --png: the episode (0 = the first)"),
+    frames: int = typer.Option(6, "--frames", help="with --png: frames in the strip"),
 ) -> None:
-    """Replay recorded episodes in the browser (Viser)."""
+    """Replay recorded episodes in the browser (Viser), or render one as a PNG strip (--png)."""
     from fcg.viewer.replay import resolve_sources, serve
 
-    serve(resolve_sources(target, root), host, port)
+    sources = resolve_sources(target, root)
+    if png is None:
+        serve(sources, host, port)
+        return
+    from fcg.errors import RecordingError
+    from fcg.viewer.filmstrip import render_filmstrip
+
+    if len(sources) > 1:
+        names = ", ".join(p.name for p in sources)
+        raise RecordingError(f"{target}: {len(sources)} recordings ({names}); give --png one .mcap file")
+    print(render_filmstrip(sources[0], png, episode, frames))
 
 
 def annotate(

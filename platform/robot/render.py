@@ -19,12 +19,41 @@ class RenderError(FcgError):
     pass
 
 
-def render_neutral_png(out: Path, width: int = 960, height: int = 720, hand_closeup: bool = False) -> str:
-    """Write the neutral-pose image to ``out``; returns the GL backend used. ``hand_closeup``: the
-    hand seen from below with the thumb opposed and the fingers half closed, sites drawn."""
+def offscreen_renderer(model, height: int, width: int):
+    """``mujoco.Renderer`` for ``model`` (its offscreen buffer grown to fit), or a RenderError that
+    names the GL backend and the fix. Import mujoco through here (or after :func:`choose_gl`)."""
+    choose_gl()
+    import mujoco
+
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    try:
+        return mujoco.Renderer(model, height, width)
+    except Exception as exc:  # no GL context: name the backend and the fix
+        wanted, loaded = os.environ["MUJOCO_GL"], mujoco.GLContext.__module__.rsplit(".", 1)[-1]
+        if loaded != wanted:
+            raise RenderError(
+                f"mujoco was imported with its {loaded} GL backend before MUJOCO_GL={wanted} was set: "
+                "set MUJOCO_GL before the first import of mujoco"
+            ) from None
+        raise RenderError(
+            f"MUJOCO_GL={wanted}: cannot create a GL context ({exc}); "
+            "install libosmesa6 (make system-deps) or set MUJOCO_GL=egl on a machine with a GPU"
+        ) from None
+
+
+def choose_gl() -> str:
+    """The GL backend: an explicit ``MUJOCO_GL`` wins, else OSMesa (headless CPU)."""
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     if os.environ["MUJOCO_GL"] == "osmesa":
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    return os.environ["MUJOCO_GL"]
+
+
+def render_neutral_png(out: Path, width: int = 960, height: int = 720, hand_closeup: bool = False) -> str:
+    """Write the neutral-pose image to ``out``; returns the GL backend used. ``hand_closeup``: the
+    hand seen from below with the thumb opposed and the fingers half closed, sites drawn."""
+    choose_gl()
     import mujoco
     from PIL import Image
 
@@ -34,10 +63,7 @@ def render_neutral_png(out: Path, width: int = 960, height: int = 720, hand_clos
     from fcg.utils.atomic import atomic_open
 
     cfg = RobotConfig()
-    spec = S.build_scene(None, cfg)
-    spec.visual.global_.offwidth = max(width, 640)
-    spec.visual.global_.offheight = max(height, 480)
-    model = spec.compile()
+    model = S.build_scene(None, cfg).compile()
     data = mujoco.MjData(model)
     data.qpos[:6] = M.NEUTRAL_ARM_Q
     if hand_closeup:
@@ -45,13 +71,7 @@ def render_neutral_png(out: Path, width: int = 960, height: int = 720, hand_clos
 
         data.qpos[6:17] = hand.expand_joints([1.4, 0.3, 0.6, 0.8, 1.0])
     mujoco.mj_forward(model, data)
-    try:
-        renderer = mujoco.Renderer(model, height, width)
-    except Exception as exc:  # no GL context: name the backend and the fix
-        raise RenderError(
-            f"MUJOCO_GL={os.environ['MUJOCO_GL']}: cannot create a GL context ({exc}); "
-            "install libosmesa6 (make system-deps) or set MUJOCO_GL=egl on a machine with a GPU"
-        ) from None
+    renderer = offscreen_renderer(model, height, width)
     camera = mujoco.MjvCamera()
     option = mujoco.MjvOption()
     if hand_closeup:
