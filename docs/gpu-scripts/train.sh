@@ -26,4 +26,5 @@ if [ "${EVAL:-0}" = 1 ]; then
   timeout ${EVAL_TIMEOUT:-240} python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30
   pack; [ -d $RUN/eval ] && cp $RUN/eval/results.json $RUN/eval/results.md $OUT/ 2>/dev/null
 fi
+du -sh /tmp/fcgh/jax-cache 2>/dev/null  # could the compiled update travel to the next call? (64 MiB carry)
 ls -la $OUT; true
