@@ -79,7 +79,10 @@ def test_protocol_gives_every_object_exactly_n_attempts():
     config = load_config("toy", ["env.split=train"])
     env = ToyReachEnv(config, num_envs=12, mode="eval")  # 6 objects, 2 slots each per batch
     act = lambda obs, key: jnp.zeros((obs.shape[0], 11))  # noqa: E731 - stands still: never succeeds
-    out = run_attempts(env, act, jax.random.PRNGKey(0), attempts=5, stage=1, steps=10)  # 3 batches, 1 surplus
+    seen = []
+    out = run_attempts(env, act, jax.random.PRNGKey(0), attempts=5, stage=1, steps=10,
+                       progress=lambda done, total: seen.append((done, total)))  # 3 batches, 1 surplus  # fmt: skip
+    assert seen == [(0, 3), (1, 3), (2, 3), (3, 3)]  # before the first batch (which compiles), then each
     n, s = out.counts(env.num_instances)
     assert n.tolist() == [5] * 6 and s.tolist() == [0] * 6
     assert np.all(out.steps == 10)  # nobody ended early

@@ -55,6 +55,8 @@ def register(app: typer.Typer) -> None:
                 if name not in tasks:
                     tasks[name] = progress.add_task(f"eval {name}", total=total)
                 progress.update(tasks[name], completed=done)
+                if not console.is_terminal:  # a log file (a GPU call): rich draws the bar only at the end
+                    console.print(f"eval {name}: {done}/{total} batches of attempts done")
 
             folder = None if dataset is None else resolve_dataset(dataset)
             results = evaluate_run(

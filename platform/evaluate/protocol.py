@@ -125,6 +125,8 @@ def run_attempts(
     )
     runner = make_batch_runner(env, act, stage, steps, slots)
     parts, trace = [], None
+    if progress is not None:
+        progress(0, batches)
     for b in range(batches):
         instance, success, pregrasp, used, start, batch_trace = jax.device_get(
             runner(jax.random.fold_in(rng, b))

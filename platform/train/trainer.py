@@ -326,12 +326,16 @@ def train(
                         for k, v in metrics.items()
                         if k.startswith("train/success/")
                     )
-                    progress.update(
-                        task, completed=update,
-                        info=f"{env_steps:,} steps | {metrics.get('perf/steps_per_s', 0):,.0f} steps/s | "
+                    info = (
+                        f"{env_steps:,} steps | {metrics.get('perf/steps_per_s', 0):,.0f} steps/s | "
                         f"stage {scheduler.stage} | success {100 * metrics.get('train/success', 0):.0f}% "
-                        f"({categories})",
-                    )  # fmt: skip
+                        f"({categories})"
+                    )
+                    progress.update(task, completed=update, info=info)
+                    if (
+                        show_progress and not console.is_terminal
+                    ):  # a log file: rich draws the bar at the end only
+                        console.print(f"update {update}/{total_updates}: {info}")
                 else:
                     progress.update(task, completed=update)
                 out_of_budget = (
