@@ -63,9 +63,7 @@ def grip_palms(root: Path) -> set[str]:
         instances = json.loads((Path(root) / MANIFEST).read_text())["instances"].values()
     except (OSError, json.JSONDecodeError, KeyError) as exc:
         raise DatasetError(f"{Path(root) / MANIFEST}: unreadable ({exc})") from None
-    return {entry["grip_palm"] for entry in instances if "grip_palm" in entry} | {
-        "box" for entry in instances if "grip_ok" in entry and "grip_palm" not in entry
-    }
+    return {entry.get("grip_palm", "box") for entry in instances if "grip_ok" in entry}  # see grip_palm
 
 
 def build_manifest(root: Path, name: str, settings: dict) -> dict:
