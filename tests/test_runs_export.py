@@ -35,7 +35,11 @@ def trained(tmp_path_factory):
 
 def test_export_keeps_the_policy_drops_the_optimiser(trained, tmp_path):
     root, run, config = trained
+    run.rollouts.mkdir(parents=True, exist_ok=True)
+    (run.rollouts / "eval_train_000.mcap").write_bytes(b"an eval recording")  # travels with eval/
+    (run.rollouts / "scratch.mcap").write_bytes(b"not the eval's")
     exported = export_policy(run, Registry(tmp_path), "best-toy")
+    assert sorted(p.name for p in exported.rollouts.iterdir()) == ["eval_train_000.mcap"]
     (source,) = list_checkpoints(run.checkpoints)
     (copy,) = list_checkpoints(exported.checkpoints)
     env = eval_env(config, "train")
