@@ -51,10 +51,12 @@ def read_meta(folder: Path) -> dict:
         raise DatasetError(f"{folder / 'meta.json'}: unreadable ({exc})") from None
 
 
+UNRECORDED_PALM = "box"  # grip reports from before the bake recorded the palm (session 8) all used the box
+
+
 def grip_palm(grip: dict) -> str:
-    """The palm collision shape (``robot.palm_collision``) a grip report was made with; reports
-    from before the bake recorded it (session 8) were all made with the box palm."""
-    return grip.get("palm_collision", "box")
+    """The palm collision shape (``robot.palm_collision``) a grip report was made with."""
+    return grip.get("palm_collision", UNRECORDED_PALM)
 
 
 def grip_palms(root: Path) -> set[str]:
@@ -63,7 +65,7 @@ def grip_palms(root: Path) -> set[str]:
         instances = json.loads((Path(root) / MANIFEST).read_text())["instances"].values()
     except (OSError, json.JSONDecodeError, KeyError) as exc:
         raise DatasetError(f"{Path(root) / MANIFEST}: unreadable ({exc})") from None
-    return {entry.get("grip_palm", "box") for entry in instances if "grip_ok" in entry}  # see grip_palm
+    return {entry.get("grip_palm", UNRECORDED_PALM) for entry in instances if "grip_ok" in entry}
 
 
 def build_manifest(root: Path, name: str, settings: dict) -> dict:

@@ -21,7 +21,8 @@ from fcg.robot.render import choose_gl, offscreen_renderer
 
 
 def scene_model(scene: SceneDescription):
-    """A MuJoCo model drawing ``scene``: one mocap body per moving frame, its geoms as drawn."""
+    """A MuJoCo model drawing ``scene``: one mocap body per moving frame, its geoms as the meshes
+    the viewer draws (``geom_mesh``)."""
     choose_gl()
     import mujoco
 
@@ -34,19 +35,11 @@ def scene_model(scene: SceneDescription):
     for i, geom in enumerate(scene.geoms):
         if geom.body not in bodies:
             raise RecordingError(f"geom {i} is on frame {geom.body!r}, which the recording does not move")
-        common = dict(pos=geom.pos, quat=geom.quat, rgba=geom.rgba, contype=0, conaffinity=0)
-        if geom.kind == "box":
-            bodies[geom.body].add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=geom.size / 2, **common)
-        elif geom.kind == "ellipsoid":
-            bodies[geom.body].add_geom(type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=geom.size / 2, **common)
-        elif geom.kind == "cylinder":
-            size = [geom.size[0] / 2, geom.size[2] / 2, 0]
-            bodies[geom.body].add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=size, **common)
-        else:
-            vertices, faces = geom_mesh(geom)
-            spec.add_mesh(name=f"mesh{i}", uservert=np.asarray(vertices, float).ravel().tolist(),
-                          userface=np.asarray(faces, int).ravel().tolist())  # fmt: skip
-            bodies[geom.body].add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh{i}", **common)
+        vertices, faces = geom_mesh(geom)  # every kind as the viewer draws it: one size convention
+        spec.add_mesh(name=f"mesh{i}", uservert=np.asarray(vertices, float).ravel().tolist(),
+                      userface=np.asarray(faces, int).ravel().tolist())  # fmt: skip
+        bodies[geom.body].add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"mesh{i}", pos=geom.pos,
+                                   quat=geom.quat, rgba=geom.rgba, contype=0, conaffinity=0)  # fmt: skip
     return spec.compile()
 
 

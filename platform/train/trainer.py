@@ -332,9 +332,8 @@ def train(
                         f"({categories})"
                     )
                     progress.update(task, completed=update, info=info)
-                    if (
-                        show_progress and not console.is_terminal
-                    ):  # a log file: rich draws the bar at the end only
+                    # a log file (not a terminal): rich draws the bar only at the end
+                    if show_progress and not console.is_terminal:
                         console.print(f"update {update}/{total_updates}: {info}")
                 else:
                     progress.update(task, completed=update)
