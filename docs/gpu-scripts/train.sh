@@ -5,11 +5,15 @@
 # The run folder travels as one archive, .gpu-runs/<NAME>.tgz (the device returns at most 8 files
 # and no deeply nested folders, so a plain run folder would come back without its checkpoints):
 # it is unpacked into /tmp/runs, trained, and packed again into $OUT/<NAME>.tgz (copy it back into
-# .gpu-runs/ for the next call). metrics.jsonl, meta.json and eval/results.* also come back loose.
+# .gpu-runs/ for the next call). The XLA cache travels the same way, as .gpu-runs/jax-cache.tgz
+# (packed when at most CACHE_MAX_MB, default 16). metrics.jsonl, meta.json and eval/results.* also come back loose.
 . docs/gpu-scripts/device-env.sh
 PRESET=$1 NAME=$2 MINUTES=$3; shift 3
 rm -rf /tmp/runs; mkdir -p /tmp/runs /tmp/fcgh
 [ -f $R/.gpu-runs/$NAME.tgz ] && tar -xzf $R/.gpu-runs/$NAME.tgz -C /tmp/runs
+# the persistent XLA cache of an earlier call (same code, config and GPU kind: a resume loads its
+# compiled update instead of compiling it again)
+[ -f $R/.gpu-runs/jax-cache.tgz ] && tar -xzf $R/.gpu-runs/jax-cache.tgz -C /tmp/fcgh && du -sh /tmp/fcgh/jax-cache
 if [ "$MINUTES" = 0 ]; then          # evaluate only (EVAL=1): the archive's run as it is
   [ -n "$(ls /tmp/runs)" ] || { echo "no .gpu-runs/$NAME.tgz to evaluate"; exit 1; }
 elif [ -n "$(ls /tmp/runs)" ]; then   # the unpacked archive holds exactly this run
@@ -26,5 +30,8 @@ if [ "${EVAL:-0}" = 1 ]; then
   timeout ${EVAL_TIMEOUT:-240} python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30
   pack; [ -d $RUN/eval ] && cp $RUN/eval/results.json $RUN/eval/results.md $OUT/ 2>/dev/null
 fi
-du -sh /tmp/fcgh/jax-cache 2>/dev/null  # could the compiled update travel to the next call? (64 MiB carry)
+# the compiled update travels back for the next call when it is small beside the 64 MiB carry
+CACHE_MB=$(du -sm /tmp/fcgh/jax-cache 2>/dev/null | cut -f1)
+echo "jax cache: ${CACHE_MB:-0} MB"
+[ -n "$CACHE_MB" ] && [ "$CACHE_MB" -le ${CACHE_MAX_MB:-16} ] && tar -czf $OUT/jax-cache.tgz -C /tmp/fcgh jax-cache
 ls -la $OUT; true
