@@ -288,11 +288,28 @@ def test_best_success_prefers_the_pooled_window_over_a_one_episode_line(registry
         w.log(100, {"train/success": 0.0, "curriculum/window_success": 0.01})
         w.log(200, {"train/success": 1.0, "curriculum/window_success": 0.04})
         w.log(300, {"train/success": 0.02, "curriculum/window_success": 0.03})
-    assert _summary(run) == {"steps": 300, "best_success": 0.04}
+    assert _summary(run) == {"steps": 300, "best_success": 0.04, "stage": None}
     old = registry.create(config, name="before-the-window-metric")
     with old.metrics_writer(tensorboard=False) as w:
         w.log(100, {"train/success": 0.5})
     assert _summary(old)["best_success"] == 0.5
+
+
+def test_best_success_is_the_last_stage_reached(registry, config, tmp_path):
+    """96 % in the easy first stage must not stand as the best of a run at 2 % in the full task."""
+    from fcg.runs.cli import _best_cell, _summary
+
+    run = registry.create(config, name="two-stages")
+    with run.metrics_writer(tensorboard=False) as w:
+        w.log(100, {"curriculum/stage": 0, "curriculum/window_success": 0.96})
+        w.log(200, {"curriculum/stage": 1, "curriculum/window_success": float("nan")})
+        w.log(300, {"curriculum/stage": 1, "curriculum/window_success": 0.02})
+        w.log(400, {"curriculum/stage": 1, "curriculum/window_success": 0.015})
+    summary = _summary(run)
+    assert summary == {"steps": 400, "best_success": 0.02, "stage": 1}
+    name = config.curriculum.stages[1].name
+    assert _best_cell(run, summary["best_success"], 1) == f"2.0 % ({name})"
+    assert _best_cell(run, 0.5, 7) == "50.0 % (stage 7)"  # a stage the config does not have
 
 
 def test_step_tick_labels_are_short():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from fcg.errors import RunError
+from fcg.errors import ConfigError, RunError
 from fcg.runs.registry import Registry, Run, is_stale
 
 app = typer.Typer(no_args_is_help=True)
@@ -31,24 +32,43 @@ def _duration(meta: dict) -> str:
 
 
 def _summary(run: Run) -> dict:
-    """Last step and best success of a run, read from its metrics: the best of
+    """Last step, and the best success in the last curriculum stage the run reached (``stage``,
+    counted from 0; None for runs without a curriculum record): the best of
     ``curriculum/window_success`` (each instance's last ``window_episodes`` episodes, pooled), or of
     ``train/success`` for runs logged before it existed (a log line's own episodes: noisy where few
-    ended, e.g. 1 of 1 between two synchronised time-outs)."""
-    steps, best = None, {"curriculum/window_success": None, "train/success": None}
+    ended, e.g. 1 of 1 between two synchronised time-outs). An earlier, easier stage's success says
+    nothing about the task the run trains now, so it is not the run's best."""
+    steps, stage, best = None, None, {"curriculum/window_success": None, "train/success": None}
     for record in run.metrics():
         steps = record.get("step", steps)
+        new_stage = record.get("curriculum/stage")
+        if isinstance(new_stage, (int, float)) and (stage is None or new_stage > stage):
+            stage, best = int(new_stage), dict.fromkeys(best)
         for key, value in best.items():
             new = record.get(key)
-            if isinstance(new, (int, float)):
+            if isinstance(new, (int, float)) and not math.isnan(new):
                 best[key] = new if value is None else max(value, new)
     pooled, per_line = best.values()
-    return {"steps": steps, "best_success": pooled if pooled is not None else per_line}
+    return {"steps": steps, "best_success": pooled if pooled is not None else per_line, "stage": stage}
+
+
+def _best_cell(run: Run, best: float | None, stage: int | None) -> str:
+    """'12.3 % (full)': the best success and the name of the stage it was reached in (its index,
+    as ``fcg train`` prints it, where the run's config cannot be read)."""
+    if best is None:
+        return "-"
+    if stage is None:
+        return f"{100 * best:.1f} %"
+    try:
+        label = run.config().curriculum.stages[stage].name
+    except (RunError, ConfigError, IndexError):
+        label = f"stage {stage}"
+    return f"{100 * best:.1f} % ({label})"
 
 
 @app.command("ls")
 def ls(root: str = RootOption, group: str = typer.Option(None, help="only runs of this group")) -> None:
-    """Table of runs: id, name, tags, status, steps, best success, duration."""
+    """Table of runs: id, name, tags, status, steps, best success (in the last stage reached), duration."""
     registry = Registry(root)
     table = Table(title=f"runs in {registry.root}")
     for col in ("id", "name", "group", "tags", "status", "steps", "best success", "duration"):
@@ -69,7 +89,7 @@ def ls(root: str = RootOption, group: str = typer.Option(None, help="only runs o
         table.add_row(
             run.id, str(meta.get("name")), str(meta.get("group") or ""), ",".join(meta.get("tags", [])),
             status, "-" if summary["steps"] is None else f"{summary['steps']:,}",
-            "-" if best is None else f"{100 * best:.1f} %", _duration(meta),
+            _best_cell(run, best, summary["stage"]), _duration(meta),
         )  # fmt: skip
     console.print(table)
 
