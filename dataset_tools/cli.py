@@ -81,6 +81,8 @@ def bake(
 
         def report(instance: str, done: int, total: int) -> None:
             bar.update(task, completed=done, total=total, description=f"baking {instance}".strip())
+            if not console.is_terminal:  # a log file: rich draws the bar only at the end
+                console.print(f"baked {done}/{total}" + (f": {instance}" if instance else ""))
 
         summary = bake_dataset(config, report, run)
     console.print(

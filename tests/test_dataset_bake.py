@@ -325,3 +325,18 @@ def test_a_bake_for_another_palm_checks_the_grasps_with_it(baked, tmp_path, caps
     assert "checked with the capsules palm" in console.export_text()
     warn_grip_palm(slab_root, "capsules", console := Console(record=True))
     assert console.export_text() == ""
+
+
+def test_cli_bake_prints_a_line_per_instance_into_a_log(tmp_path, monkeypatch, capsys):
+    """Where the output is a file (a GPU call, CI), rich draws its bar only at the end: the bake
+    prints a line per finished instance instead."""
+    monkeypatch.setenv("FCG_HOME", str(tmp_path))
+    fast = {
+        "dataset.name": "one", "dataset.categories": "[drill]", "dataset.instances_per_category": 1,
+        "dataset.train_per_category": 1, "dataset.coacd.resolution": 300,
+        "dataset.coacd.mcts_iterations": 10, "dataset.coacd.preprocess_resolution": 20,
+        "dataset.sdf.resolution": 24,
+    }  # fmt: skip
+    _ok(["dataset", "bake", *[a for k, v in fast.items() for a in ("--set", f"{k}={v}")]])
+    out = capsys.readouterr().out
+    assert "baked 0/1\n" in out and "baked 1/1: drill_000" in out and "baked 1, up to date 0" in out
