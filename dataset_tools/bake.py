@@ -196,7 +196,6 @@ def write_instance(
             report = previous["collision"]
             hulls = collision_step.load_collision(tmp / "collision.npz")
         else:
-            started = time.perf_counter()
             raw = decompose(mesh, config.coacd, cache=cache_dir(), name=name)
             hulls = collision_step.batchable_hulls(
                 raw, config.collision.hulls_per_object, config.collision.vertices_per_hull, keep_out, mesh
@@ -208,8 +207,7 @@ def write_instance(
                 "hulls": int(hulls.shape[0]),
                 "vertices_per_hull": int(hulls.shape[1]),
                 **collision_step.fidelity(mesh, hulls),
-                "seconds": round(time.perf_counter() - started, 2),
-            }
+            }  # no timings: meta.json's bytes are in the dataset hash, which must not change with them
         report = {**report, "parts_inside_collision": _parts_inside(meta.get("parts", {}), hulls)}
         if _reusable(folder, previous, "sdf", keys["sdf"]):
             shutil.copy2(folder / "sdf.npz", tmp / "sdf.npz")

@@ -110,6 +110,18 @@ def test_warm_rebake_is_a_no_op(baked):
     assert _mtimes(root) == before  # not a byte rewritten, manifest included
 
 
+@pytest.mark.slow  # a second bake with its grip checks: 80 s here
+def test_a_second_bake_of_the_same_settings_has_the_same_hash(baked, tmp_path):
+    """The dataset hash names what a run trained on: a bake elsewhere (a fresh clone) of the same
+    settings must give the same bytes, so no timing or date may enter an artifact."""
+    from fcg.dataset_tools.paths import dataset_hash
+
+    config, root, _ = baked
+    again = tmp_path / "again"
+    assert bake_dataset(config.model_copy(update={"root": str(again)}))["failed"] == {}
+    assert dataset_hash(again) == dataset_hash(root) != ""
+
+
 def test_tampered_artifact_is_caught_and_rebaked(baked):
     config, root, _ = baked
     sdf_path = root / "drill" / "drill_001" / "sdf.npz"
