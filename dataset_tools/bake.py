@@ -160,6 +160,17 @@ def _reusable(folder: Path, previous: dict, step: str, key: str) -> bool:
     )
 
 
+def _grasps_reusable(folder: Path, previous: dict, key: str) -> bool:
+    """The old grasps.json was written by the bake with the same key and not edited since (a
+    re-annotated file is rewritten by the bake, as before)."""
+    path = folder / GRASPS
+    return (
+        previous.get("artifact_keys", {}).get("grasps") == key
+        and path.exists()
+        and previous.get("grasps_sha256") == sha256_path(path)
+    )
+
+
 def write_instance(
     folder: Path,
     mesh: trimesh.Trimesh,
@@ -167,12 +178,16 @@ def write_instance(
     config: DatasetConfig,
     bake_key: str,
     write_grasps: Callable[[Path, np.ndarray], dict | None] | None = None,
+    grasps_key: str = "",
 ) -> dict:
     """Bake one instance into ``folder`` atomically; reuse the old folder's artifacts whose keys match.
 
     ``write_grasps(path, hulls)`` writes grasps.json (it may test them on the collision hulls) and
     returns a report stored as meta.json ``grip`` (or None); without it an existing grasps.json (an
-    annotation) is carried over.
+    annotation) is carried over. ``grasps_key`` names everything ``write_grasps`` reads besides the
+    hulls: when it and the hulls are unchanged and the old grasps.json is the one it wrote, that file
+    and its report are reused (an SDF setting changes no grasp, and the grip check is most of a
+    bake's time).
     """
     previous = _meta_or_empty(folder)
     name = folder.name
@@ -217,7 +232,12 @@ def write_instance(
             save_sdf(tmp / "sdf.npz", grid)
         grip = None
         if write_grasps is not None:  # tested on the hulls as stored (float32), as the env loads them
-            grip = write_grasps(tmp / GRASPS, collision_step.load_collision(tmp / "collision.npz"))
+            keys["grasps"] = _key(grasps_key, sha256_path(tmp / "collision.npz"))
+            if _grasps_reusable(folder, previous, keys["grasps"]):
+                shutil.copy2(folder / GRASPS, tmp / GRASPS)
+                grip = previous.get("grip")
+            else:
+                grip = write_grasps(tmp / GRASPS, collision_step.load_collision(tmp / "collision.npz"))
         elif (folder / GRASPS).exists():
             shutil.copy2(folder / GRASPS, tmp / GRASPS)
         full = {
@@ -237,6 +257,7 @@ def write_instance(
             "bake_key": bake_key,
             "artifact_keys": keys,
             "artifact_sha256": {f: sha256_path(tmp / f) for f in HASHED_ARTIFACTS},
+            **({"grasps_sha256": sha256_path(tmp / GRASPS)} if write_grasps is not None else {}),
         }
         full = _json_ready(full)
         write_json(tmp / "meta.json", full)
@@ -272,6 +293,7 @@ def bake_generated(category: str, index: int, config_json: str, grip_json: str, 
     """Generate and bake one instance (runs in a worker process); ``grip_json``: the grip check's Config."""
     from fcg.dataset_tools.generators import generate
     from fcg.dataset_tools.grasps import checked_grasps, save_grasps
+    from fcg.dataset_tools.grip import grip_settings
 
     config = DatasetConfig.model_validate_json(config_json)
     grip = Config.model_validate_json(grip_json)
@@ -288,7 +310,10 @@ def bake_generated(category: str, index: int, config_json: str, grip_json: str, 
         "parts": obj.parts,
     }
 
+    checked = []
+
     def write_grasps(path: Path, hulls: np.ndarray) -> dict:
+        checked.append(True)
         grasps, report = checked_grasps(obj, hulls, grip)
         save_grasps(path, grasps)
         return {**report, "palm_collision": grip.robot.palm_collision}
@@ -296,12 +321,15 @@ def bake_generated(category: str, index: int, config_json: str, grip_json: str, 
     full = write_instance(
         Path(root) / category / obj.instance_id, obj.mesh, meta, config,
         generated_key(category, index, split, config, grip), write_grasps,
+        grasps_key=_key("grasps", mesh_hash(obj.mesh), obj.parts, source_hash(*STEP_MODULES["generated"]),
+                        grip_settings(grip)),
     )  # fmt: skip
     return {
         "id": obj.instance_id,
         "seconds": round(time.perf_counter() - started, 2),
         "collision": full["collision"],
         "grip_ok": full["grip"]["ok"],
+        "grip_checked": bool(checked),
     }
 
 

@@ -135,14 +135,29 @@ def test_tampered_artifact_is_caught_and_rebaked(baked):
     assert _others(validate(root)[1]) == []
 
 
-def test_changed_sdf_setting_reuses_the_collision_artifact(baked):
+def test_changed_sdf_setting_reuses_the_collision_artifact_and_the_checked_grasps(baked):
+    """An SDF setting changes neither the hulls nor the grasps: the grip check (most of a bake's
+    time) is not run again; a grasps.json edited since the bake is checked and rewritten."""
     config, root, _ = baked
-    hulls_before = (root / "drill" / "drill_000" / "collision.npz").read_bytes()
+    folder = root / "drill" / "drill_000"
+    hulls_before, grasps_before = (
+        (folder / "collision.npz").read_bytes(),
+        (folder / "grasps.json").read_bytes(),
+    )
+    grip_before = json.loads((folder / "meta.json").read_text())["grip"]
     summary = bake_dataset(config.model_copy(update={"sdf": SdfConfig(resolution=20)}))
-    assert len(summary["baked"]) == 2
-    assert (root / "drill" / "drill_000" / "collision.npz").read_bytes() == hulls_before
-    assert max(load_sdf(root / "drill" / "drill_000" / "sdf.npz").sdf.shape) == 20
-    bake_dataset(config)  # back to the fixture's settings
+    assert sorted(b["id"] for b in summary["baked"]) == ["drill_000", "drill_001"]
+    assert [b["grip_checked"] for b in summary["baked"]] == [False, False]
+    assert (folder / "collision.npz").read_bytes() == hulls_before
+    assert (folder / "grasps.json").read_bytes() == grasps_before
+    assert json.loads((folder / "meta.json").read_text())["grip"] == grip_before
+    assert max(load_sdf(folder / "sdf.npz").sdf.shape) == 20
+    edited = folder / "grasps.json"
+    edited.write_text(edited.read_text().replace("{", "{ ", 1))  # same grasps, other bytes
+    summary = bake_dataset(config)  # back to the fixture's settings
+    checked = {b["id"]: b["grip_checked"] for b in summary["baked"]}
+    assert checked == {"drill_000": True, "drill_001": False}
+    assert (folder / "grasps.json").read_bytes() == grasps_before
 
 
 def test_import_into_the_dataset_then_validate_reports_missing_grasps(baked, tmp_path):
