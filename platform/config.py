@@ -256,9 +256,10 @@ class RewardConfig(Section):
 
 class StageConfig(Section):
     name: str
-    placement: Literal["near", "far", "full"] = Field(
+    placement: Literal["near", "far", "full", "upright"] = Field(
         description="near: upright, nominal, close to the hand; far: upright, hand further away; "
-        "full: the paper's rotation and placement distribution"
+        "full: the paper's rotation and placement distribution; upright: full's random position, "
+        "yaw and arm pose with the object standing (not the paper's: a step between near and full)"
     )
     lift_required: bool = False
     disabled_terms: list[str] = Field(default_factory=list)

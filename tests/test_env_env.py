@@ -255,3 +255,26 @@ def test_step_parts_are_timed_on_the_batched_state(explicit_env):
     }
     assert all(np.isfinite(ms) and ms > 0 for name, ms in parts.items() if name != "control")
     assert parts["control"] == pytest.approx(parts["step"] - parts["physics"])
+
+
+@pytest.mark.slow
+def test_upright_placement_is_full_with_the_object_standing():
+    """'upright' draws full's random position, yaw and arm pose, with every object upright."""
+    from fcg.config import StageConfig
+
+    cfg = load_config("smoke")
+    cfg.curriculum.stages.append(StageConfig(name="upright", placement="upright"))
+    insts = _instances()
+    env = Env(cfg, insts, 200, scene_fn=build_scene)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(8), env.num_stages - 1)
+    assert np.all(np.asarray(s.info["init_side"]) == 0)
+    quats = np.asarray(s.data.xquat[:, env.object_body])
+    z_axis = np.asarray(quat_rotate(jnp.asarray(quats), jnp.array([0.0, 0.0, 1.0])))
+    assert np.allclose(z_axis[:, 2], 1.0, atol=1e-4)  # standing: a yaw only
+    yaw = np.arctan2(2 * (quats[:, 0] * quats[:, 3]), 1 - 2 * quats[:, 3] ** 2)
+    assert np.ptp(yaw) > 5.0  # spread over the circle
+    obj_xy = np.asarray(s.data.xpos[:, env.object_body, :2])
+    assert np.ptp(obj_xy, axis=0).min() > 0.1  # random positions, not the nominal one
+    arm = np.asarray(s.data.qpos[:, env.arm_qpos])
+    assert len(np.unique(arm.round(4), axis=0)) > 100  # the random arm bank, not the nominal arm
+    assert np.allclose(np.asarray(s.data.qpos[:, env.hand_qpos]), np.asarray(env.hand_ctrl_range[:, 0]))

@@ -48,13 +48,19 @@ from fcg.env.starts import FINGERS
 from fcg.errors import DatasetError, FcgError
 from fcg.robot import kinematics
 
-PLACEMENTS = ("near", "far", "full")
+PLACEMENTS = ("near", "far", "full", "upright")
 FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform (the near start is env.init.near_offset)
 DROP_CLEARANCE = 0.002  # m: objects start this far above the table
 ARM_BANK_SIZE = 4096  # random arm poses with the hand above the table, drawn by full-stage resets
+RANDOM_STARTS = (PLACEMENTS.index("full"), PLACEMENTS.index("upright"))  # random position, yaw, arm
 ARM_SPREAD = 0.15  # bank poses are uniform within neutral +- this fraction of each joint range
 PLACE_CANDIDATES = 12  # object positions tried per reset for the >= 75 % workspace rule
 MAX_QVEL = 1e3  # |qvel| beyond this is an exploding state (reset and counted as nan_reset)
+
+
+def random_start(placement: jnp.ndarray) -> jnp.ndarray:
+    """Whether a placement index starts at a random position, yaw and arm pose (full, upright)."""
+    return (placement == RANDOM_STARTS[0]) | (placement == RANDOM_STARTS[1])
 
 
 # ----------------------------------------------------------------------------- instances
@@ -524,6 +530,7 @@ class Env:
         k_rot, k_yaw, k_xy, k_far = jax.random.split(rng, 4)
         # full: 20/40/40 upright / on its left side (+y down) / on its right side (+y up)
         side = jax.random.choice(k_rot, 3, p=jnp.array([init.p_upright, init.p_left, init.p_right]))
+        side = jnp.where(placement == PLACEMENTS.index("upright"), 0, side)
         roll = jnp.array([0.0, -math.pi / 2, math.pi / 2])[side]
         base = axis_angle_to_quat(jnp.array([1.0, 0.0, 0.0]) * roll)
         yaw = jax.random.uniform(k_yaw, (), minval=-math.pi, maxval=math.pi)
@@ -534,12 +541,12 @@ class Env:
         # near: the nominal start (target grasp init.near_offset before the hand); far: the object moved
         # further along the hand's approach direction, FAR_OFFSET in all
         extra = jnp.where(
-            placement == 0,
+            placement == PLACEMENTS.index("near"),
             0.0,
             jax.random.uniform(k_far, (), minval=FAR_OFFSET[0], maxval=FAR_OFFSET[1]) - init.near_offset,
         )
         pos_nom = self.nominal_obj_pos[inst].at[:2].add(extra * self.nominal_approach[inst])
-        full = placement == 2
+        full = random_start(placement)  # 'upright' is 'full' with the object standing (side 0)
         pos = jnp.where(full, jnp.array([xy_full[0], xy_full[1], z_full]), pos_nom)
         quat = jnp.where(full, q_full, self.nominal_obj_quat[inst])
         return pos, quat, jnp.where(full, side, 0)
@@ -559,9 +566,9 @@ class Env:
         return jnp.where(ok[first], cand[first], centre)
 
     def _sample_arm(self, rng, inst, placement):
-        """The nominal start's arm for near/far; for full a random pose of the arm bank."""
+        """The nominal start's arm for near/far; for full and upright a random pose of the arm bank."""
         random_q = self.arm_bank[jax.random.randint(rng, (), 0, self.arm_bank.shape[0])]
-        return jnp.where(placement == 2, random_q, self.nominal_arm[inst])
+        return jnp.where(random_start(placement), random_q, self.nominal_arm[inst])
 
     def _reset_one(self, rng, stage, slot_instance):
         """A fresh episode; its instance is drawn at random (train) or ``slot_instance`` (eval)."""
@@ -577,8 +584,10 @@ class Env:
         placement = self.stage_placement[stage]
         d0 = self._data0
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
-        # near/far: the instance's start hand (open, or a pre-shaped thumb); full: the open hand
-        fingers = jnp.where(placement == 2, jnp.asarray(self.hand_ctrl_range[:, 0]), self.start_fingers[inst])
+        # near/far: the instance's start hand (open, or a pre-shaped thumb); full/upright: the open hand
+        fingers = jnp.where(
+            random_start(placement), jnp.asarray(self.hand_ctrl_range[:, 0]), self.start_fingers[inst]
+        )
         qpos = qpos.at[self.hand_qpos].set(fingers)
         arm_q = self._sample_arm(k_arm, inst, placement)
         qpos = qpos.at[self.arm_qpos].set(arm_q)
