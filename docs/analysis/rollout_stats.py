@@ -1,9 +1,11 @@
 """Where a committed policy's episodes stall: per-step distances to the target, action saturation,
 object motion and reward sums of N envs from one curriculum stage's starts (train-mode env, the
-deterministic policy, one 200-step episode each), with the observation noise on or off.
+deterministic policy, one 200-step episode each), with the observation noise on or off. With
+``--protocol``: the paper's protocol (eval mode, close-and-lift, 300 steps) instead, every train
+and test instance ``--per-instance`` times, with the noise on and then off.
 
     python docs/analysis/rollout_stats.py RUN [--stage 1] [--envs 64] [--no-noise] [--all-terms]
-        [--root runs] [--dataset .data/paper]
+        [--protocol --per-instance 4] [--root runs] [--dataset .data/paper]
 
 Session 9 (docs/results.md) ran it on explicit-full from the full stage's starts on the CPU.
 """
@@ -16,7 +18,8 @@ import time
 import jax
 import numpy as np
 
-from fcg.evaluate.evaluate import deterministic_policy, load_policy_state
+from fcg.evaluate.evaluate import deterministic_policy, eval_env, load_policy_state
+from fcg.evaluate.protocol import make_batch_runner
 from fcg.runs.registry import Registry
 from fcg.train.checkpoint import list_checkpoints
 from fcg.train.trainer import make_env
@@ -60,6 +63,28 @@ def rollout(
     return np.asarray(side), jax.tree.map(np.asarray, trace)
 
 
+def protocol_with_and_without_noise(run_name: str, root: str, dataset: str, stage: int, per_instance: int):
+    """Pre-grasp and success rates of the protocol's attempts, noise on, then off."""
+    run = Registry(root).get(run_name)
+    checkpoint = list_checkpoints(run.checkpoints)[-1]
+    for noise in (True, False):
+        cfg = run.config().model_copy(deep=True)
+        cfg.dataset.root = dataset
+        cfg.env.noise.enabled = noise
+        env = eval_env(cfg, "all")
+        if env.num_envs != per_instance * env.num_instances:
+            cfg.eval.num_envs = per_instance * env.num_instances
+            env = eval_env(cfg, "all")
+        state, _ = load_policy_state(cfg, env, checkpoint)
+        runner = make_batch_runner(env, deterministic_policy(cfg, state), stage, cfg.eval.episode_steps)
+        started = time.time()
+        _, success, pregrasp, _, _, _ = runner(jax.random.PRNGKey(1))
+        pregrasp, success = np.asarray(pregrasp), np.asarray(success)
+        print(f"{run_name}, stage {stage}, protocol, noise {'on' if noise else 'off'}: pre-grasp "
+              f"{pregrasp.mean():.3f}, success {success.mean():.3f} of {len(pregrasp)} attempts "
+              f"({time.time() - started:.0f} s)", flush=True)  # fmt: skip
+
+
 def report(side: np.ndarray, tr: dict) -> None:
     m, a, obs = tr["m"], tr["a"], tr["obs"]
     dp, dr, dj = m["dist/pos"], m["dist/rot"], m["dist/joints"]  # [T, N]
@@ -98,7 +123,12 @@ def main() -> None:
     p.add_argument("--envs", type=int, default=64)
     p.add_argument("--no-noise", action="store_true")
     p.add_argument("--all-terms", action="store_true", help="log the terms the stage disables too")
+    p.add_argument("--protocol", action="store_true", help="the paper's protocol, noise on and off")
+    p.add_argument("--per-instance", type=int, default=4, help="--protocol: attempts per instance")
     args = p.parse_args()
+    if args.protocol:
+        protocol_with_and_without_noise(args.run, args.root, args.dataset, args.stage, args.per_instance)
+        return
     started = time.time()
     side, trace = rollout(
         args.run, args.root, args.dataset, args.stage, args.envs, not args.no_noise, args.all_terms
