@@ -205,15 +205,13 @@ REAL = Path("/work/shared/data/real_meshes")
 def test_real_meshes_import_and_bake(tmp_path, monkeypatch):
     """The three real meshes, as they are, through the CLI into a dataset that validates except
     for the grasp annotations they do not have yet (about a minute: CoACD on three meshes)."""
-    from fcg.cli import main
-
     monkeypatch.setenv("FCG_HOME", str(tmp_path))
     for category, path in (
         ("drill", "drills/4.obj"),
         ("mug", "mugs/1.obj"),
         ("spray_bottle", "spray_bottles/1.obj"),
     ):
-        main(
+        _ok(  # typer's standalone mode exits after each command
             [
                 "dataset",
                 "import",
