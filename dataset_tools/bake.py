@@ -150,24 +150,19 @@ def _meta_or_empty(folder: Path) -> dict:
         return {}
 
 
-def _reusable(folder: Path, previous: dict, step: str, key: str) -> bool:
-    """The old ``<step>.npz`` was made with the same key and is byte-for-byte what was recorded."""
-    path = folder / f"{step}.npz"
+def _reusable(
+    folder: Path, previous: dict, step: str, key: str, name: str = "", recorded: str | None = None
+) -> bool:
+    """The old artifact ``name`` (default ``<step>.npz``) was made with the same key and is
+    byte-for-byte what was recorded: ``recorded``, its sha256, defaults to meta.json's
+    ``artifact_sha256`` entry (grasps.json's is kept apart, ``grasps_sha256``: a re-annotation may
+    change that file, and a changed one is made again by the bake)."""
+    name = name or f"{step}.npz"
+    path = folder / name
+    if recorded is None:
+        recorded = previous.get("artifact_sha256", {}).get(name)
     return (
-        previous.get("artifact_keys", {}).get(step) == key
-        and path.exists()
-        and previous.get("artifact_sha256", {}).get(path.name) == sha256_path(path)
-    )
-
-
-def _grasps_reusable(folder: Path, previous: dict, key: str) -> bool:
-    """The old grasps.json was written by the bake with the same key and not edited since (a
-    re-annotated file is rewritten by the bake, as before)."""
-    path = folder / GRASPS
-    return (
-        previous.get("artifact_keys", {}).get("grasps") == key
-        and path.exists()
-        and previous.get("grasps_sha256") == sha256_path(path)
+        previous.get("artifact_keys", {}).get(step) == key and path.exists() and recorded == sha256_path(path)
     )
 
 
@@ -233,7 +228,9 @@ def write_instance(
         grip = None
         if write_grasps is not None:  # tested on the hulls as stored (float32), as the env loads them
             keys["grasps"] = _key(grasps_key, sha256_path(tmp / "collision.npz"))
-            if _grasps_reusable(folder, previous, keys["grasps"]):
+            if _reusable(
+                folder, previous, "grasps", keys["grasps"], GRASPS, previous.get("grasps_sha256", "")
+            ):
                 shutil.copy2(folder / GRASPS, tmp / GRASPS)
                 grip = previous.get("grip")
             else:
