@@ -54,7 +54,7 @@ class HoldResult:
     lifted: float  # object's lowest point above the table after the lift
     slip_pos: float  # hand position error vs. the target grasp, object frame, after the lift
     slip_rot: float  # hand rotation error vs. the target grasp after the lift
-    index_error: float  # index fingertip after the lift vs. where it was at the pre-grasp, object frame
+    index_error: float  # index fingertip after the lift vs. its goal (the grasp's index target), object frame
     settle_push: float  # horizontal object displacement while the hand holds the pre-grasp before closing
     mass: float  # kg
     constraint_holds: bool  # constraint r_T's tolerances after the lift: index tip < 1 cm, < 0.15 rad
@@ -257,10 +257,8 @@ class GripScene:
 
 
 def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> HoldResult:
-    """Eval mode's close-and-lift test at the target grasp (module docstring)."""
-    from fcg.env.scripted import closing_fingers, grasp_held, lift_goal
-
-    e = scene.cfg.eval
+    """Eval mode's close-and-lift test at the target grasp (module docstring), the hand placed
+    there and settled first."""
     joints = np.asarray(joints, float)
     scene.place(hand_pos, hand_quat, 0.0, joints)
     start_obj = scene.object_pose()[0]
@@ -268,7 +266,19 @@ def hold_test(scene: GripScene, hand_pos, hand_quat, joints, mass: float) -> Hol
     for _ in range(SETTLE_STEPS):
         scene.step(scene.pose_action_to(hold_pos, hold_quat), joints)
     settle_push = float(np.linalg.norm((scene.object_pose()[0] - start_obj)[:2]))
-    index_goal = scene.index_tip_local()
+    # placed exactly at the grasp, the index tip is on the grasp's index target (eval's reference)
+    return close_and_lift(scene, joints, mass, scene.index_tip_local(), settle_push)
+
+
+def close_and_lift(scene: GripScene, joints, mass: float, index_goal, settle_push: float = 0.0) -> HoldResult:
+    """Eval mode's test from the scene's current state (the pre-grasp): close the flexion joints
+    from ``joints`` over ``eval.close_steps`` with the hand held where it is, lift, judge the index
+    fingertip against ``index_goal`` (object frame)."""
+    from fcg.env.scripted import closing_fingers, grasp_held, lift_goal
+
+    e = scene.cfg.eval
+    joints = np.asarray(joints, float)
+    hold_pos, hold_quat = scene.hand_pose()
     closed = scene.hand_range[:, 1]
     fingers = joints
     for count in range(e.close_steps):

@@ -365,8 +365,8 @@ class EvalConfig(Section):
     index_tolerance: float = Field(
         0.02,
         gt=0,
-        description="explicit: the index fingertip may move this far in the object frame from the "
-        "pre-grasp to the end of the lift (the functional condition), m",
+        description="explicit: after the lift the index fingertip is this close to the grasp's index "
+        "target in the object frame (the functional condition: on the trigger, through the handle), m",
     )
     record_rollouts: int = Field(3, ge=0, description="episodes written to MCAP per eval")
     num_envs: int = Field(1024, ge=1)

@@ -119,7 +119,7 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
     assert np.array_equal(np.asarray(state.info["instance_id"]), slots)
     started, ended = np.full(n, -1), np.full(n, -1)
     hold_z, top_z = np.zeros(n), np.full(n, -np.inf)
-    hold_tip = np.zeros((n, 3))
+    index_target = np.array([env.instances[i].grasp_constraint[:3] for i in slots])  # grasps.json
     succeeded, lifted, shift = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n)
     tip_site = env.tip_sites[FINGERS.index("index")]
 
@@ -141,18 +141,17 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
         started[new], hold_z[new] = t, hand_z[new]
         done = np.asarray(state.done) & (ended < 0)
         tip = index_tip_local(state)
-        hold_tip[new] = tip[new]
         live = (started >= 0) & (ended < 0) & ~done  # the data still holds this attempt (no auto-reset yet)
         np.testing.assert_allclose(
-            m["index_shift"][live], np.linalg.norm(tip - hold_tip, axis=1)[live], atol=1e-5
+            m["index_error"][live], np.linalg.norm(tip - index_target, axis=1)[live], atol=1e-5
         )
         held = (m["lift_clearance"] >= e.lift_fraction * e.lift_height) & (
-            m["index_shift"] < e.index_tolerance
+            m["index_error"] < e.index_tolerance
         )
         assert np.array_equal(m["success"][done] > 0, held[done] & (started[done] >= 0))
         succeeded[done] = m["success"][done] > 0
         lifted[done] = m["lift_clearance"][done] >= e.lift_fraction * e.lift_height
-        shift[done] = m["index_shift"][done]
+        shift[done] = m["index_error"][done]
         rising = testing & ~done
         top_z[rising] = np.maximum(top_z[rising], hand_z[rising])
         ended[done] = t
@@ -171,7 +170,7 @@ def test_eval_mode_fixed_slots_and_close_and_lift_test(explicit_eval):
     ok = _grip_ok(env)[slots]
     assert ok.any(), "no instance of the test dataset passed the grip check: nothing to compare"
     mug = np.array([env.instances[i].category == "mug" for i in slots])
-    detail = {"lifted": lifted, "grip ok": ok, "index shift": shift, "success": succeeded, "mug": mug}
+    detail = {"lifted": lifted, "grip ok": ok, "index error": shift, "success": succeeded, "mug": mug}
     assert np.all(lifted[ok & ~mug]), detail
     if not np.all(lifted[ok & mug]):
         # measured in session 6: with the start turned out of the wrist singularity (yaw -15 deg)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -527,3 +528,20 @@ def test_mug_index_targets_scan_the_opening_along_and_across_the_bar():
     assert np.allclose(across[:, 1], 0.0)  # in the handle's plane
     assert surface(targets).min() > 0.003  # all inside the opening, clear of the handle and the wall
     assert len(np.unique(np.round(targets, 9), axis=0)) == len(targets)
+
+
+def test_eval_index_target_is_the_constraint_point_or_the_explicit_grasps_fingertip(auto):
+    """Eval's functional condition measures the index fingertip against this point: the constraint
+    grasp's target where the instance has one, else the explicit grasp's fingertip (the same
+    point for the automatic grasps, whose kinematics put the tip on the target)."""
+    from fcg.env.env import Env, Instance
+
+    for iid, (obj, grasps, _, _) in auto.items():
+        e, c = grasps.explicit, grasps.constraint
+        explicit = np.concatenate([e.hand_pos, e.hand_quat, e.joints])
+        inst = Instance(
+            iid, obj.category, np.zeros((1, 1, 3)), np.zeros((2, 2, 2)), np.zeros(3), 0.01, explicit, None
+        )
+        np.testing.assert_allclose(Env._index_target(inst), c.index_tip, atol=1e-6, err_msg=iid)
+        moved = np.concatenate([np.add(c.index_tip, 0.01), c.hand_quat])
+        np.testing.assert_allclose(Env._index_target(replace(inst, grasp_constraint=moved)), moved[:3])

@@ -46,7 +46,7 @@ from fcg.env.scripted import closing_fingers, grasp_held, lift_goal, pose_action
 from fcg.env.sdf import SdfBank, sdf_query, stack_sdfs
 from fcg.env.starts import FINGERS
 from fcg.errors import DatasetError, FcgError
-from fcg.robot import kinematics
+from fcg.robot import hand, kinematics
 
 PLACEMENTS = ("near", "far", "full", "upright")
 FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform (the near start is env.init.near_offset)
@@ -283,6 +283,7 @@ class Env:
         if lacking:
             raise DatasetError(f"grasps.json of {', '.join(lacking)}: no '{self.representation}' grasp")
         self.targets = jnp.asarray(np.stack(targets))
+        self.index_targets = jnp.asarray(np.stack([self._index_target(i) for i in instances]), jnp.float32)
         mass = self.cfg.env.mass
         self.mass_mean = jnp.asarray([mass.mean[c] for c in CATEGORIES], jnp.float32)
         self.mass_std = jnp.asarray([mass.std[c] for c in CATEGORIES], jnp.float32)
@@ -343,6 +344,17 @@ class Env:
             joints = np.clip(a.joints, self.hand_ctrl_range[:, 0], self.hand_ctrl_range[:, 1])
             out.append(dataclasses.replace(a, joints=joints))
         return out
+
+    @staticmethod
+    def _index_target(inst: Instance) -> np.ndarray:
+        """Where the grasp puts the index fingertip (object frame): on the trigger, or through the
+        mug's handle. The constraint grasp's target point; without one, the explicit grasp's
+        fingertip (forward kinematics of its hand pose and joints)."""
+        if inst.grasp_constraint is not None:
+            return np.asarray(inst.grasp_constraint[:3], np.float64)
+        g = np.asarray(inst.grasp_explicit, np.float64)
+        tip = hand.finger_points(g[7:12])["tip"][hand.DIGIT_NAMES.index("index")]
+        return g[:3] + np.asarray(quat_rotate(g[3:7], tip))
 
     @staticmethod
     def _start_hand_target(inst: Instance, tip_in_hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -632,7 +644,7 @@ class Env:
         metrics = {f"reward/{t}": zeros for t in self.terms}
         names = ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda", "lift_clearance")
         names += ("pregrasp",) if self.mode == "eval" else ()
-        names += ("index_shift",) if self._runs_grasp_test() else ()
+        names += ("index_error",) if self._runs_grasp_test() else ()
         for name in names + ("dist/pos", "dist/rot", "dist/joints"):
             metrics[name] = zeros
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
@@ -759,7 +771,6 @@ class Env:
             "hold_pos": jnp.zeros(3),
             "hold_quat": jnp.array([1.0, 0.0, 0.0, 0.0]),
             "hold_fingers": jnp.zeros(5),
-            "hold_index": jnp.zeros(3),
         }
 
     def _grasp_test_action(self, d, info, action):
@@ -788,8 +799,8 @@ class Env:
         r_T condition ``reached``. Train: success = finished = r_T. Eval, constraint: the same, and
         ``pregrasp`` = the constraint met (lifted or not). Eval, explicit: r_T is the pre-grasp; it
         starts the close-and-lift test, and the attempt finishes when the lift does, successful
-        iff :func:`fcg.env.scripted.grasp_held` (``index_shift``: the index fingertip's displacement
-        in the object frame since the pre-grasp); the step limit does not cut a running test."""
+        iff :func:`fcg.env.scripted.grasp_held` (``index_error``: the index fingertip's distance
+        from the grasp's index target, object frame); the step limit does not cut a running test."""
         no = jnp.zeros((), bool)
         if self.mode == "train":
             return reached, reached, no, {}, {}
@@ -803,17 +814,17 @@ class Env:
         pregrasp = reached & (phase == 0)
         closed = (phase == 1) & (count + 1 >= e.close_steps)
         lifted = (phase == 2) & (count + 1 >= e.lift_steps)
-        index_shift = jnp.where(phase > 0, jnp.linalg.norm(q["index_local"] - info["hold_index"]), 0.0)
-        held = grasp_held(index_shift, q["clearance"], e.lift_height, e.lift_fraction, e.index_tolerance)
+        index_target = self.index_targets[info["instance_id"]]
+        index_error = jnp.where(phase > 0, jnp.linalg.norm(q["index_local"] - index_target), 0.0)
+        held = grasp_held(index_error, q["clearance"], e.lift_height, e.lift_fraction, e.index_tolerance)
         updates = {
             "test_phase": jnp.where(pregrasp, 1, jnp.where(closed, 2, phase)),
             "test_count": jnp.where(pregrasp | closed, 0, count + 1),
             "hold_pos": jnp.where(pregrasp, q["hand_pos"], info["hold_pos"]),
             "hold_quat": jnp.where(pregrasp, q["hand_quat"], info["hold_quat"]),
             "hold_fingers": jnp.where(pregrasp, info["finger_target"], info["hold_fingers"]),
-            "hold_index": jnp.where(pregrasp, q["index_local"], info["hold_index"]),
         }
-        metrics = {"pregrasp": pregrasp, "index_shift": index_shift}
+        metrics = {"pregrasp": pregrasp, "index_error": index_error}
         return lifted & held, lifted, pregrasp | (phase > 0), metrics, updates
 
     def trace_frame(self, state: State, slots: jnp.ndarray) -> dict[str, jnp.ndarray]:

@@ -46,14 +46,14 @@ def lift_goal(hold_pos, count, lift_steps: int, lift_height: float):
     return hold_pos + jnp.stack([jnp.zeros_like(frac), jnp.zeros_like(frac), lift_height * frac], axis=-1)
 
 
-def grasp_held(index_shift, clearance, lift_height: float, lift_fraction: float, index_tolerance: float):
+def grasp_held(index_error, clearance, lift_height: float, lift_fraction: float, index_tolerance: float):
     """Success of the close-and-lift test, the paper's "the object stays in the hand and the
     functional condition holds": the object's lowest point is at least ``lift_fraction *
     lift_height`` above the table (it rose with the hand, not left behind) and the index fingertip
-    moved less than ``index_tolerance`` in the object frame since the pre-grasp (it is still on
-    the trigger, or through the mug's handle, where the grasp put it). The object may turn about
-    the index in the hand; the hand's own pose is not judged."""
-    return (clearance >= lift_fraction * lift_height) & (index_shift < index_tolerance)
+    is within ``index_tolerance`` of the grasp's index target in the object frame (on the trigger,
+    or through the mug's handle). The object may turn about the index in the hand; the hand's own
+    pose is not judged."""
+    return (clearance >= lift_fraction * lift_height) & (index_error < index_tolerance)
 
 
 APPROACH_DISTANCE = 0.08  # m: the hand lines up this far behind the grasp, palm facing the object
