@@ -799,8 +799,9 @@ class Env:
         r_T condition ``reached``. Train: success = finished = r_T. Eval, constraint: the same, and
         ``pregrasp`` = the constraint met (lifted or not). Eval, explicit: r_T is the pre-grasp; it
         starts the close-and-lift test, and the attempt finishes when the lift does, successful
-        iff :func:`fcg.env.scripted.grasp_held` (``index_error``: the index fingertip's distance
-        from the grasp's index target, object frame); the step limit does not cut a running test."""
+        iff :func:`fcg.env.scripted.grasp_held` (``index_error``, from the pre-grasp on: the index
+        fingertip's distance from the grasp's index target, object frame); the step limit does not
+        cut a running test."""
         no = jnp.zeros((), bool)
         if self.mode == "train":
             return reached, reached, no, {}, {}
@@ -815,7 +816,7 @@ class Env:
         closed = (phase == 1) & (count + 1 >= e.close_steps)
         lifted = (phase == 2) & (count + 1 >= e.lift_steps)
         index_target = self.index_targets[info["instance_id"]]
-        index_error = jnp.where(phase > 0, jnp.linalg.norm(q["index_local"] - index_target), 0.0)
+        index_error = jnp.where(pregrasp | (phase > 0), jnp.linalg.norm(q["index_local"] - index_target), 0.0)
         held = grasp_held(index_error, q["clearance"], e.lift_height, e.lift_fraction, e.index_tolerance)
         updates = {
             "test_phase": jnp.where(pregrasp, 1, jnp.where(closed, 2, phase)),
