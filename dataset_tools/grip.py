@@ -12,13 +12,17 @@ to the joint ranges) turns it into arm targets, ``env.substeps`` physics steps f
   limit over ``eval.close_steps`` (opposition kept, ``fcg.env.scripted.closing_fingers``), then
   the hand lifted ``eval.lift_height`` straight up over ``eval.lift_steps``; held iff
   ``fcg.env.scripted.grasp_held`` (object risen, the index fingertip within ``eval.index_tolerance``
-  of where it was at the pre-grasp, object frame). The object weighs the heavy end of its
-  category's mass distribution.
+  of the grasp's index target, object frame; placed exactly, the tip starts there). The object
+  weighs the heavy end of its category's mass distribution.
 - :func:`reach_test` runs the reference controller (``fcg.env.scripted.approach_goal``, the logic
   of ``grasp_approach_action``) from the stage-1 start, the env's
   (``fcg.dataset_tools.grasps.start_approach``: the open or thumb-pre-shaped hand ``env.init.near_offset``
   behind the target along the palm normal or its horizontal part) until the r_T condition holds; reached iff it holds within
   ``env.episode_steps`` with the object moved less than ``REACH_PUSH_LIMIT``.
+- :func:`reach_hold_test` is what eval sees: the reach, then the close-and-lift from where the
+  approach stopped (the fingers still up to T_j short of the grasp's joints). A grasp passes the
+  check (``GripReport.ok``) when it holds placed, is reached and holds after the reach (session
+  10: with the hand placed alone, 32 of the 39 default grasps held, after the reach 27).
 
 Besides eval's verdict the hold test reports how far the hand slipped against the target in the
 object frame (``slip_pos``, ``slip_rot``: diagnostics, not judged) and ``constraint_holds`` (risen,
@@ -26,7 +30,7 @@ index tip within r_T's 1 cm and the hand within 0.15 rad: the constraint represe
 with the explicit grasp's hand, which both the constraint target and the scripted constraint
 controller use).
 
-``python -m fcg.dataset_tools.grip DATASET`` runs both on every instance of a baked dataset.
+``python -m fcg.dataset_tools.grip DATASET`` runs them on every instance of a baked dataset.
 """
 
 from __future__ import annotations
@@ -339,17 +343,37 @@ def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
     return ReachResult(False, scene.cfg.env.episode_steps, push, *best)
 
 
+def reach_hold_test(
+    scene: GripScene, hand_pos, hand_quat, joints, mass: float
+) -> tuple[ReachResult, HoldResult | None]:
+    """:func:`reach_test`, then eval's close-and-lift from where the approach stopped (None if it
+    was not reached), as eval runs it: the pre-grasp fires with the fingers still up to T_j short
+    of the grasp's joints, and the index fingertip is judged against the grasp's index target."""
+    reach = reach_test(scene, hand_pos, hand_quat, joints)
+    if not reach.reached:
+        return reach, None
+    target = hand.index_tip(hand_pos, hand_quat, joints)
+    return reach, close_and_lift(scene, scene.d.ctrl[scene.hand_act].copy(), mass, target)
+
+
 @dataclasses.dataclass(frozen=True)
 class GripReport:
-    hold: HoldResult
+    hold: HoldResult  # the hand placed at the grasp
     reach: ReachResult
+    reach_hold: HoldResult | None = None  # close-and-lift after the reach (None: not reached)
+
+    @property
+    def held_after_reach(self) -> bool:
+        return self.reach_hold is not None and self.reach_hold.holds
 
     @property
     def ok(self) -> bool:
-        return self.hold.holds and self.reach.reached
+        return self.hold.holds and self.reach.reached and self.held_after_reach
 
     def to_dict(self) -> dict:
-        return {"ok": self.ok, "hold": dataclasses.asdict(self.hold), "reach": dataclasses.asdict(self.reach)}
+        after = None if self.reach_hold is None else dataclasses.asdict(self.reach_hold)
+        return {"ok": self.ok, "hold": dataclasses.asdict(self.hold), "reach": dataclasses.asdict(self.reach),
+                "reach_hold": after}  # fmt: skip
 
 
 def check_grasp(hulls: np.ndarray, category: str, hand_pos, hand_quat, joints,
@@ -359,45 +383,49 @@ def check_grasp(hulls: np.ndarray, category: str, hand_pos, hand_quat, joints,
     mass = heavy_mass(category, config)
     scene = GripScene(hulls, mass, config)
     return GripReport(hold_test(scene, hand_pos, hand_quat, joints, mass),
-                      reach_test(scene, hand_pos, hand_quat, joints))  # fmt: skip
+                      *reach_hold_test(scene, hand_pos, hand_quat, joints, mass))  # fmt: skip
 
 
 MAX_GRIP_TRIALS = 24  # candidates the close-and-lift test tries per instance (best-ranked first)
 
 
 def _score(report: GripReport, config: Config) -> tuple:
-    """Ranking of tried grasps: both tests passed, then reached (a target the policy cannot reach
+    """Ranking of tried grasps: every test passed, then reached (a target the policy cannot reach
     keeps its instance at 0 % in stage 1, and the curriculum waits for every instance), then
-    held, then risen, then the smaller index displacement (:class:`HoldResult`)."""
+    held when placed, then held after the reach, then risen, then the smaller index displacement
+    (:class:`HoldResult`)."""
     h = report.hold
     risen = bool(h.lifted >= config.eval.lift_fraction * config.eval.lift_height)
     shift = -h.index_error if np.isfinite(h.index_error) else -np.inf
-    return (report.ok, report.reach.reached, h.holds, risen, shift)
+    return (report.ok, report.reach.reached, h.holds, report.held_after_reach, risen, shift)
 
 
 def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config: Config | None = None,
                  max_trials: int = MAX_GRIP_TRIALS) -> tuple[int, dict]:  # fmt: skip
     """Index of the first of ``candidates`` (ExplicitGrasp-like, best-ranked first) that holds
-    (:func:`hold_test`) and is reached (:func:`reach_test`), trying at most ``max_trials``; if
-    none does, the best by :func:`_score` (a reached one first: the reach test runs on the tried
-    ones that did not hold, best first, until one is reached). Returns ``(index, report)`` with
-    the report's ``ok``, ``hold``, ``reach``, ``tried`` and ``held`` (how many of the tried held)."""
+    (:func:`hold_test`), is reached and holds after that reach (:func:`reach_hold_test`), trying
+    at most ``max_trials``; if none does, the best by :func:`_score` (a reached one first: the
+    reach test runs on the tried ones that did not hold, best first, until one is reached).
+    Returns ``(index, report)`` with the report's ``ok``, ``hold``, ``reach``, ``reach_hold``,
+    ``tried`` and ``held`` (how many of the tried held when placed)."""
     config = Config() if config is None else config
     mass = heavy_mass(category, config)
     scene = GripScene(hulls, mass, config)
     results: dict[int, GripReport] = {}
-    unreached = ReachResult(False, 0, float("nan"), float("nan"), float("nan"), float("nan"))
+    unreached = (ReachResult(False, 0, float("nan"), float("nan"), float("nan"), float("nan")), None)
     for i, g in enumerate(candidates[:max_trials]):
         hold = hold_test(scene, g.hand_pos, g.hand_quat, g.joints, mass)
-        reach = reach_test(scene, g.hand_pos, g.hand_quat, g.joints) if hold.holds else unreached
-        results[i] = GripReport(hold, reach)
+        reach = reach_hold_test(scene, g.hand_pos, g.hand_quat, g.joints, mass) if hold.holds else unreached
+        results[i] = GripReport(hold, *reach)
         if results[i].ok:
             break
     if not any(r.ok for r in results.values()):  # the held ones' reach is known; try the others'
         for i in sorted(results, key=lambda i: _score(results[i], config), reverse=True):
             if not results[i].hold.holds:
                 g = candidates[i]
-                results[i] = GripReport(results[i].hold, reach_test(scene, g.hand_pos, g.hand_quat, g.joints))
+                results[i] = GripReport(
+                    results[i].hold, *reach_hold_test(scene, g.hand_pos, g.hand_quat, g.joints, mass)
+                )
                 if results[i].reach.reached:
                     break
     best = max(results, key=lambda i: _score(results[i], config))
@@ -439,13 +467,13 @@ def _main(argv: Sequence[str] | None = None) -> int:
     console = Console()
     reports = {}
     with Progress(console=console, transient=True) as progress:
-        task = progress.add_task("close-and-lift + reach", total=len(folders))
+        task = progress.add_task("close-and-lift, reach, close-and-lift after it", total=len(folders))
         for folder in folders:
             reports[folder] = check_instance(folder)
             progress.advance(task)
     table = Table(title=f"grip check: {args.dataset}")
     for col in ("instance", "holds", "lifted mm", "index mm", "slip mm", "slip deg", "constr.", "settle mm",
-                "reach", "steps", "push mm", "ok"):  # fmt: skip
+                "reach", "steps", "push mm", "after reach", "ok"):  # fmt: skip
         table.add_column(col, justify="right")
     per_category: dict[str, list[GripReport]] = {}
     for folder, rep in reports.items():
@@ -455,13 +483,15 @@ def _main(argv: Sequence[str] | None = None) -> int:
                       f"{h.slip_pos * 1000:.1f}", f"{np.degrees(h.slip_rot):.1f}",
                       "yes" if h.constraint_holds else "no",
                       f"{h.settle_push * 1000:.1f}", "yes" if r.reached else "NO",
-                      str(r.steps), f"{r.push * 1000:.1f}", "ok" if rep.ok else "FAIL")  # fmt: skip
+                      str(r.steps), f"{r.push * 1000:.1f}", "holds" if rep.held_after_reach else "NO",
+                      "ok" if rep.ok else "FAIL")  # fmt: skip
     console.print(table)
     for category, reps in per_category.items():
         n = len(reps)
         console.print(f"{category}: holds {sum(r.hold.holds for r in reps)}/{n}, "
                       f"constraint {sum(r.hold.constraint_holds for r in reps)}/{n}, "
-                      f"reach {sum(r.reach.reached for r in reps)}/{n}, both {sum(r.ok for r in reps)}/{n}")  # fmt: skip
+                      f"reach {sum(r.reach.reached for r in reps)}/{n}, "
+                      f"holds after the reach {sum(r.held_after_reach for r in reps)}/{n}, all {sum(r.ok for r in reps)}/{n}")  # fmt: skip
     return 0 if all(r.ok for r in reports.values()) else 1
 
 

@@ -171,6 +171,12 @@ def _grip_problem(grip: dict) -> str:
             f"is not reached from the stage-1 start (object pushed {r['push'] * 1000:.0f} mm, "
             f"closest {r['dpos'] * 1000:.0f} mm)"
         )
+    after = grip.get("reach_hold")
+    if h["holds"] and r["reached"] and after is not None and not after["holds"]:
+        why.append(
+            f"holds when placed but not after the scripted reach (object risen {after['lifted'] * 1000:.0f} mm, "
+            f"index tip {after['index_error'] * 1000:.0f} mm from its target)"
+        )
     return f"{GRASPS}: the explicit target grasp {' and '.join(why)}; best of {grip['tried']} tried"
 
 

@@ -94,6 +94,27 @@ def test_grip_problem_names_both_failures():
     assert "2.00 kg" in text and "pushed 160 mm" in text and "best of 8" in text
 
 
+def test_grip_problem_names_a_grasp_that_holds_only_when_placed():
+    report = {"ok": False, "tried": 24, "hold": {"holds": True}, "reach": {"reached": True},
+              "reach_hold": {"holds": False, "lifted": 0.14, "index_error": 0.027}}  # fmt: skip
+    text = _grip_problem(report)
+    assert "not after the scripted reach" in text and "27 mm from its target" in text
+
+
+def test_reach_hold_test_closes_where_the_approach_stopped(scene):
+    """A free approach to a hand pose hovering over the box is reached; the close-and-lift then
+    runs from there and, holding nothing, fails; an unreachable target gets no hold test."""
+    reach, after = grip.reach_hold_test(scene, np.array([0.0, 0.0, 0.2]), PALM_DOWN, OPEN, 0.3)
+    assert reach.reached and after is not None
+    assert not after.holds and abs(after.lifted) < 0.003
+    report = grip.GripReport(
+        grip.hold_test(scene, np.array([0.0, 0.0, 0.2]), PALM_DOWN, OPEN, 0.3), reach, after
+    )
+    assert not report.ok and report.to_dict()["reach_hold"]["holds"] is False
+    reach, after = grip.reach_hold_test(scene, np.array([0.0, 0.0, 0.0]), PALM_DOWN, OPEN, 0.3)
+    assert not reach.reached and after is None
+
+
 def test_object_frame_errors_follow_the_object(scene):
     """Moving the object (not the hand) changes D_hp by the same amount."""
     scene.place(np.array([0.0, 0.0, 0.2]), PALM_DOWN, 0.0, OPEN)

@@ -353,8 +353,7 @@ class Env:
         if inst.grasp_constraint is not None:
             return np.asarray(inst.grasp_constraint[:3], np.float64)
         g = np.asarray(inst.grasp_explicit, np.float64)
-        tip = hand.finger_points(g[7:12])["tip"][hand.DIGIT_NAMES.index("index")]
-        return g[:3] + np.asarray(quat_rotate(g[3:7], tip))
+        return hand.index_tip(g[:3], g[3:7], g[7:12])
 
     @staticmethod
     def _start_hand_target(inst: Instance, tip_in_hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -216,6 +216,16 @@ def finger_points(joints5: np.ndarray) -> dict[str, np.ndarray]:
     return {"tip": middle + dist_rot[..., :, 0] * dist_len, "mid": middle}
 
 
+def index_tip(hand_pos, hand_quat, joints5) -> np.ndarray:
+    """Where a hand pose (``hand_pos``, ``hand_quat`` (w, x, y, z) of site ``hand``) with actuated
+    joints ``joints5`` puts the index fingertip, in the frame the pose is given in: an explicit
+    grasp's index target (eval's functional condition)."""
+    from fcg.utils.quat import quat_rotate
+
+    tip = finger_points(np.asarray(joints5, np.float64))["tip"][DIGIT_NAMES.index("index")]
+    return np.asarray(hand_pos, np.float64) + quat_rotate(np.asarray(hand_quat, np.float64), tip)
+
+
 HOLD_FRACTIONS = (0.25, 0.5, 0.75)  # 3 equidistant interior points of each segment
 
 
