@@ -110,6 +110,7 @@ def cpu_protocol(overrides: list[str], dataset: str) -> dict:
     from fcg.dataset_tools.grasps import load_grasps
     from fcg.dataset_tools.grip import GripScene, close_and_lift, heavy_mass, hold_test, reach_test
     from fcg.env.env import load_split
+    from fcg.env.scripted import grasp_held
 
     cfg = load_config("paper-explicit", [f"dataset.root={dataset}", *overrides])
     e = cfg.eval
@@ -132,8 +133,10 @@ def cpu_protocol(overrides: list[str], dataset: str) -> dict:
             if reach.reached
             else None
         )
-        kept = bool(after) and after.lifted >= e.lift_fraction * e.lift_height and float(
-            np.linalg.norm(scene.index_tip_local() - tip_at_pregrasp)) < e.index_tolerance  # fmt: skip
+        shift = float(np.linalg.norm(scene.index_tip_local() - tip_at_pregrasp))
+        kept = bool(after) and bool(
+            grasp_held(shift, after.lifted, e.lift_height, e.lift_fraction, e.index_tolerance)
+        )
         outcome = {"placed_held": placed, "reached": reach.reached, "held": bool(after and after.holds),
                    "held_pregrasp_rule": kept}  # fmt: skip
         for key, ok in outcome.items():
