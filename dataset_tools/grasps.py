@@ -382,13 +382,6 @@ PITCH_PENALTY = 0.04  # metres of palm gap per radian of pitch (10 deg: 7 mm, mo
 # A mug's index curls through the handle's opening (straight, it would only poke into the hole
 # from the side with the palm beside the mug).
 MIN_INDEX_FLEXION = {"mug": 1.2}
-# ... and may pass through it: the target is then on the index's distal axis, this far behind its
-# fingertip, so the finger goes on through the opening instead of ending in its centre plane. A
-# fingertip in that plane hooks the handle from the side only: closing, the fingers pushed seven
-# of the 13 default mugs round on the table and none of those mugs' 24 tried grasps held; with the
-# tip 18 mm on, six of them had grasps that held (session 11, docs/analysis/grasp_probe.py).
-INDEX_DEPTHS = {"mug": (0.0, 0.006, 0.012, 0.018, 0.024)}
-DEPTH_PENALTY = 0.2  # metres of palm gap per metre of index depth (18 mm: 3.6 mm): the centre plane first
 SLIDE_STEP = 0.004  # index target positions along a mug handle's opening or down a trigger's face
 # ... and across a mug's opening (towards the body or the bar): CoACD cuts a C handle into an upper
 # and a lower piece whose hulls fill the opening but for a wedge, which lies off the opening's
@@ -669,11 +662,8 @@ def explicit_candidates(
 
     1. Scan the hand's roll about :func:`functional_axis` (from the nominal
        :func:`functional_frame`, within ``ROLL_LIMIT_DEG``), its pitch about the finger axis (within
-       ``PITCH_LIMIT_DEG``), the target's slide along the grip (:func:`_slides`), the index
-       flexion and its depth (``INDEX_DEPTHS``: how far the finger goes on past the target, a
-       penalty in the cost); each combination fixes the hand position (the index tip on the
-       target, or its distal axis through it that far behind the tip; the grasp's index target
-       is then where the tip is). Candidates:
+       ``PITCH_LIMIT_DEG``), the target's slide along the grip (:func:`_slides`) and the index
+       flexion; each combination fixes the hand position (index tip on the target). Candidates:
        with the object upright on the table (plane at its lowest point), this hand (index at its
        flexion) and the open hand's approach to this pose and to the constraint's pose it implies
        (:func:`approach_table_clearance`) at least ``TABLE_MARGIN`` above the table;
@@ -689,13 +679,13 @@ def explicit_candidates(
        the open hand's approach (:func:`_open_thumb_clearance`: the stage-1 start and the
        reference controller can reach them), then the most digits in contact, then
        the palm closest to ``PALM_CLEARANCE`` (small penalties favour the nominal roll, no pitch
-       no slide and the index in the centre plane). Each palm candidate comes with its default thumb (the largest
+       and no slide). Each palm candidate comes with its default thumb (the largest
        usable opposition) followed by its other usable thumb oppositions (``thumb_variant`` > 0).
     If no candidate has the palm near the object, the closest feasible palms are used; if none
     clears the table, :class:`DatasetError` names the instance. Returns ``[(grasp, report)]``; a
-    report holds roll, pitch, slide, index depth, palm gap, index tip error, contacts, worst digit
-    clearance, table clearance (explicit and constraint hand), the index target, ``palm_rank``
-    and ``thumb_variant``. Geometry only: :func:`checked_grasps` tries them in physics.
+    report holds roll, pitch, slide, palm gap, index tip error, contacts, worst digit clearance,
+    table clearance (explicit and constraint hand), the index target, ``palm_rank`` and
+    ``thumb_variant``. Geometry only: :func:`checked_grasps` tries them in physics.
     """
     mesh_surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
     if hulls is None:
@@ -713,31 +703,20 @@ def explicit_candidates(
     axis = functional_axis(obj)
     frames = _pitched(_rotation_about(axis, rolls) @ functional_frame(obj), pitches)  # [R, T, 3, 3]
 
-    # the Q axis: every index flexion at every depth (the target that far behind the fingertip on
-    # the distal axis; INDEX_DEPTHS)
-    depths = np.asarray(INDEX_DEPTHS.get(obj.category, (0.0,)))
-    flexion = np.repeat(q_grid, len(depths))
-    depth = np.tile(depths, len(q_grid))
-    joints = np.zeros((len(flexion), 5))
-    joints[:, i_index] = flexion
-    points = hand.finger_points(joints)
-    tips = points["tip"][:, _INDEX]  # [Q, 3]
-    distal = tips - points["mid"][:, _INDEX]
-    distal /= np.linalg.norm(distal, axis=-1, keepdims=True)
-    on_target = tips - depth[:, None] * distal  # the index's point placed on the target
-    # pos [R, T, S, Q, 3]; the fingertip there, where the constraint's open hand puts its own
-    pos = targets[None, None, :, None] - np.einsum("rtij,qj->rtqi", frames, on_target)[:, :, None]
-    tip_pos = pos + np.einsum("rtij,qj->rtqi", frames, tips)[:, :, None]
+    joints = np.zeros((len(q_grid), 5))
+    joints[:, i_index] = q_grid
+    tips = hand.finger_points(joints)["tip"][:, _INDEX]  # [Q, 3]
+    # pos [R, T, S, Q, 3]; the constraint's open hand at [R, T, S, 3]
+    pos = targets[None, None, :, None] - np.einsum("rtij,qj->rtqi", frames, tips)[:, :, None]
     open_tip = hand.finger_points(open_hand_joints())["tip"][_INDEX]
-    open_pos = tip_pos - (frames @ open_tip)[:, :, None, None]
+    open_pos = targets[None, None] - (frames @ open_tip)[:, :, None]
     table_ok = hand_table_clearance(frames[:, :, None, None], pos, joints, table_z) >= TABLE_MARGIN
     table_ok &= approach_table_clearance(frames[:, :, None, None], pos, table_z) >= TABLE_MARGIN
-    table_ok &= approach_table_clearance(frames[:, :, None, None], open_pos, table_z) >= TABLE_MARGIN
+    table_ok &= (approach_table_clearance(frames[:, :, None], open_pos, table_z) >= TABLE_MARGIN)[..., None]
     cost = (
         ROLL_PENALTY * np.abs(rolls)[:, None, None, None]
         + PITCH_PENALTY * np.abs(pitches)[None, :, None, None]
         + SLIDE_PENALTY * np.abs(slides)[None, None, :, None]
-        + DEPTH_PENALTY * depth
     ) + np.zeros(pos.shape[:-1])
     cand = np.argwhere(table_ok)  # [N, 4] (r, t, s, q): only these meet the object test
     if len(cand) == 0:
@@ -783,8 +762,8 @@ def explicit_candidates(
     for k in order[~in_table[order]]:
         n = near[k]
         frame, hand_pos = c_frames[n], c_pos[n]
-        target = tip_pos[r[n], t[n], s_[n], q[n]]
-        open_pos_n = open_pos[r[n], t[n], s_[n], q[n]]
+        target = targets[s_[n]]
+        open_pos_n = open_pos[r[n], t[n], s_[n]]
         # the default thumb first, then the other usable oppositions (largest first)
         thumbs = [closed[k]] + [
             np.concatenate(
@@ -803,7 +782,6 @@ def explicit_candidates(
                 "roll_deg": float(np.degrees(rolls[r[n]])),
                 "pitch_deg": float(np.degrees(pitches[t[n]])),
                 "slide": float(slides[s_[n]]),
-                "index_depth": float(depth[q[n]]),
                 "palm_gap": float(gap[n]),
                 "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
                 "palm_rank": int(np.flatnonzero(order == k)[0]),

@@ -12,7 +12,6 @@ from scipy.spatial.transform import Rotation
 
 from fcg.dataset_tools.generators import CATEGORIES, generate
 from fcg.dataset_tools.grasps import (
-    INDEX_DEPTHS,
     TABLE_MARGIN,
     TRIGGER_SEAT_STEP,
     TRIGGER_SLIDE_LIMIT,
@@ -189,27 +188,21 @@ def test_auto_grasps_are_valid_and_consistent(auto):
         assert c.hand_quat == e.hand_quat
         # Constraint target: one finger radius off the trigger face, or in the handle's opening on
         # the bar's axis through its centre (slid along it to lift the hand off the table).
-        rot = Rotation.from_quat(e.hand_quat, scalar_first=True).as_matrix()
-        points = hand.finger_points(np.array(e.joints))
-        distal = rot @ (points["tip"][1] - points["mid"][1])
-        # the index's distal axis passes the scanned target index_depth behind the fingertip
-        on_target = np.subtract(c.index_tip, report["index_depth"] * distal / np.linalg.norm(distal))
         if obj.category == "mug":  # slid along the bar and across the opening, in the handle's plane
-            assert report["index_depth"] in INDEX_DEPTHS["mug"], (iid, report)
-            offset = on_target - obj.parts["handle_opening_center"]
+            offset = np.subtract(c.index_tip, obj.parts["handle_opening_center"])
             assert offset @ functional_axis(obj) == pytest.approx(report["slide"], abs=1e-12)
             across = offset - report["slide"] * functional_axis(obj)
             assert abs(across @ np.asarray(obj.parts["handle_axis"])) < 1e-12, (iid, report)
             assert abs(report["slide"]) < 0.03 and np.linalg.norm(across) < 0.03, (iid, report)
         else:  # the trigger's centre or its face further down (_trigger_targets)
-            assert report["index_depth"] == 0.0, (iid, report)  # the fingertip on the trigger
             assert -TRIGGER_SLIDE_LIMIT - 1e-9 <= report["slide"] <= 0.0, (iid, report)
             along = np.subtract(c.index_tip, index_target(obj)) @ functional_axis(obj)
             assert along == pytest.approx(report["slide"], abs=0.0015), (iid, report)
             dist = float(mesh_distance(obj, c.index_tip))
             assert dist == pytest.approx(hand.INDEX.radius, abs=TRIGGER_SEAT_STEP + 2e-4), iid
-        # Explicit: the hand's kinematics put the index fingertip exactly on the grasp's target.
-        tip = rot @ points["tip"][1] + np.array(e.hand_pos)
+        # Explicit: the hand's kinematics put the index fingertip exactly on that target.
+        rot = Rotation.from_quat(e.hand_quat, scalar_first=True).as_matrix()
+        tip = rot @ hand.finger_points(np.array(e.joints))["tip"][1] + np.array(e.hand_pos)
         np.testing.assert_allclose(tip, c.index_tip, atol=1e-6)
         assert report["index_tip_error"] < 1e-6
         np.testing.assert_allclose(c.index_tip, report["index_target"])
@@ -535,25 +528,6 @@ def test_mug_index_targets_scan_the_opening_along_and_across_the_bar():
     assert np.allclose(across[:, 1], 0.0)  # in the handle's plane
     assert surface(targets).min() > 0.003  # all inside the opening, clear of the handle and the wall
     assert len(np.unique(np.round(targets, 9), axis=0)) == len(targets)
-
-
-def test_mug_candidates_pass_the_index_through_the_opening():
-    """A mug's candidates put the index's distal axis through a scanned opening target and the
-    fingertip ``index_depth`` (INDEX_DEPTHS) on along it; the grasp's target is that fingertip."""
-    obj = generate("mug", 1, seed=0)
-    candidates = explicit_candidates(obj)
-    surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
-    targets = _slides(obj, surface)[1]
-    depths = {report["index_depth"] for _, report in candidates}
-    assert 0.0 in depths and max(depths) > 0.0, depths
-    for grasp, report in candidates:
-        rot = Rotation.from_quat(grasp.hand_quat, scalar_first=True).as_matrix()
-        points = hand.finger_points(np.array(grasp.joints))
-        tip = rot @ points["tip"][1] + np.array(grasp.hand_pos)
-        distal = rot @ (points["tip"][1] - points["mid"][1])
-        on_target = tip - report["index_depth"] * distal / np.linalg.norm(distal)
-        assert np.linalg.norm(targets - on_target, axis=1).min() < 1e-9, report
-        np.testing.assert_allclose(tip, report["index_target"], atol=1e-12)
 
 
 def test_eval_index_target_is_the_constraint_point_or_the_explicit_grasps_fingertip(auto):
