@@ -48,16 +48,13 @@ def touching(scene: grip.GripScene) -> list[str]:
     return sorted(names)
 
 
-def _rotation(wxyz) -> Rotation:
-    return Rotation.from_quat(np.asarray(wxyz)[[1, 2, 3, 0]])
-
-
 def probe(scene: grip.GripScene, grasp, mass: float) -> dict:
     """hold_test of one candidate, with the object's turn against its placed pose."""
     scene.place(grasp.hand_pos, grasp.hand_quat, 0.0, grasp.joints)
-    placed = _rotation(scene.object_pose()[1])
+    placed = Rotation.from_quat(scene.object_pose()[1], scalar_first=True)
     result = grip.hold_test(scene, grasp.hand_pos, grasp.hand_quat, grasp.joints, mass)
-    axis = placed.inv().apply((_rotation(scene.object_pose()[1]) * placed.inv()).as_rotvec())
+    after = Rotation.from_quat(scene.object_pose()[1], scalar_first=True)
+    axis = placed.inv().apply((after * placed.inv()).as_rotvec())
     angle = float(np.linalg.norm(axis))
     return {
         "holds": result.holds, "lifted": result.lifted, "index_error": result.index_error,
