@@ -399,6 +399,23 @@ SLIDE_PENALTY = 0.2  # metres of palm gap per metre of slide (1 cm: 2 mm)
 ROLL_PENALTY = 0.004  # metres of palm gap one radian of roll away from the nominal approach costs
 PALM_CONTACT_BAND = 0.006  # candidates whose palm is within this of the object
 MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
+# The mug's hook grasp (:func:`hook_candidates`): the index through the opening just under the
+# handle's top arm, its tip this far beyond the handle's far face, this far below the highest
+# target that fits; index and middle flexed by these angles; the hand rolled about the grip axis
+# and pitched about its finger axis within HOOK_TURN_DEG. At most HOOK_CANDIDATES (one per roll
+# and pitch, the least turned first) go to the grip check, ahead of the wrap grasps. Measured on
+# mug_004 (every feasible pose, session 12): the middle closed out of the opening, or the hand
+# entering from the other side (thumb down, the middle over the top arm), held none of 73;
+# index and middle at 0.15 rad held 15 of 19.
+HOOK_DEPTHS = (0.025, 0.02, 0.015, 0.01)
+HOOK_DROPS = (0.0, SLIDE_STEP, 2 * SLIDE_STEP)
+HOOK_FLEXIONS = (0.15, 0.3, 0.45)
+HOOK_TURN_DEG = 30.0
+HOOK_TURN_STEP_DEG = 10.0
+HOOK_CANDIDATES = 12
+# _hook_targets' order is drop-major; the deepest tip first survives the reach stopping short
+# (the pre-grasp fires within T_p = 1 cm of the pose, along the finger axis here), then the highest
+_HOOK_DEEPEST_FIRST = np.arange(len(HOOK_DROPS) * len(HOOK_DEPTHS)).reshape(len(HOOK_DROPS), -1).T.ravel()
 APPROACH_SAMPLES = 6  # poses along the open hand's approach where the open thumb is checked
 _CLOSE_STEPS = 61  # joint values tried from open to closed (0.025 rad apart for the fingers)
 
@@ -520,7 +537,9 @@ class StartApproach:
 
     back: np.ndarray  # [3] unit direction from the grasp pose to the start hand pose
     joints: np.ndarray  # [5] the start hand's actuated joints
-    thumb_clearance: float  # m, the thumb's smallest clearance along the straight approach
+    thumb_clearance: (
+        float  # m, the thumb's (backing out along the fingers: the hand's) smallest clearance on the way in
+    )
     start_clearance: float  # m, the whole hand's smallest clearance at the start pose
 
 
@@ -551,6 +570,7 @@ def start_approach(
     hand_quat,
     target_opposition: float = 0.0,
     distance: float = APPROACH_DISTANCE,
+    joints=None,
 ) -> StartApproach:
     """The stage-1 start of a grasp pose (object frame ``hand_pos``, ``hand_quat``; the object
     upright, its z axis up): the hand ``distance`` behind the grasp, clear of the collision
@@ -562,8 +582,12 @@ def start_approach(
     slanted grip the palm normal points down, so backing away raises the palm's top edge into the
     body above it. So: back along the palm normal, else along its horizontal part (the hand keeps
     its height), whichever first keeps the whole hand ``START_CLEARANCE`` clear at the start and
-    the thumb (:func:`_start_thumb`, open or pre-shaped) clear along the straight way in; if
-    neither does, the one with the larger start clearance."""
+    the thumb (:func:`_start_thumb`, open or pre-shaped) clear along the straight way in. A hook
+    grasp (:func:`hook_candidates`) faces the palm away from the mug's body, so neither clears it;
+    given the grasp's ``joints``, the hand shaped so may instead back out along its finger axis
+    (the fingers come out of the handle's opening the way the approach threads them in) when it
+    stays ``START_CLEARANCE`` clear at the start and no deeper than ``PENETRATION_LIMIT`` on the
+    way. If none does, the one with the largest start clearance."""
     surface = _HullSurface(hulls)
     frame = Rotation.from_quat(np.asarray(hand_quat, dtype=np.float64), scalar_first=True).as_matrix()
     pos = np.asarray(hand_pos, dtype=np.float64)
@@ -571,13 +595,26 @@ def start_approach(
     flat = normal_back * np.array([1.0, 1.0, 0.0])
     backs = [normal_back] + ([flat / np.linalg.norm(flat)] if np.linalg.norm(flat) > 0.3 else [])
     options = []
+
+    def start_clearance(at, shape):
+        return min(
+            float(_palm_gap(surface, frame, at)),
+            float(_capsule_clearance(surface, frame, at, shape, range(5)).min()),
+        )
+
     for back in backs:
         path = _approach_path(pos, back, distance)  # [B, 3]
-        joints, thumb = _start_thumb(surface, frame, path, target_opposition)
-        start = min(float(_palm_gap(surface, frame, path[-1])),
-                    float(_capsule_clearance(surface, frame, path[-1], joints, range(5)).min()))  # fmt: skip
-        option = StartApproach(back, joints, thumb, start)
-        if thumb >= CONTACT_TOLERANCE and start >= START_CLEARANCE:
+        shape, thumb = _start_thumb(surface, frame, path, target_opposition)
+        option = StartApproach(back, shape, thumb, start_clearance(path[-1], shape))
+        if thumb >= CONTACT_TOLERANCE and option.start_clearance >= START_CLEARANCE:
+            return option
+        options.append(option)
+    if joints is not None:
+        shape, back = np.asarray(joints, dtype=np.float64), -frame[:, 0]
+        path = _approach_path(pos, back, distance)
+        way = min(start_clearance(p, shape) for p in path[1:])
+        option = StartApproach(back, shape, way, start_clearance(path[-1], shape))
+        if way >= -PENETRATION_LIMIT and option.start_clearance >= START_CLEARANCE:
             return option
         options.append(option)
     return max(options, key=lambda o: o.start_clearance)
@@ -652,7 +689,131 @@ def _pitched(frames: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return frames[:, None] @ Rotation.from_rotvec(np.outer(angles, [1.0, 0.0, 0.0])).as_matrix()[None]
 
 
+def hook_frame(obj: GeneratedObject) -> np.ndarray:
+    """Hand axes (columns) of a mug's hook grasp: the fingers along the handle's axis through the
+    opening (x_hand), the palm normal from the body towards the outer bar (z_hand: the fingers
+    curl round the bar), the thumb side up (y_hand = z x x, down the grip): the index just under
+    the top arm, the middle below it in the opening, ring and little below. The top arm rests on
+    the index and middle: the mug hangs from them when lifted."""
+    g, h = _unit(obj.parts["grip_axis"]), _unit(obj.parts["handle_axis"])
+    outward = -_unit(np.cross(h, g))
+    return np.column_stack([h, np.cross(outward, h), outward])
+
+
+def _hook_targets(obj: GeneratedObject, surface: _Surface) -> np.ndarray:
+    """[K, 3] index targets of the hook grasp (``HOOK_DROPS`` x ``HOOK_DEPTHS``): from the opening
+    centre up the grip axis to the highest point where the index fits under the top arm
+    (:func:`_opening_offsets`), then along the handle's axis to ``depth`` beyond the top arm's far
+    face (found on the mesh: where the line through the arm, 3 mm above the opening's top, leaves
+    the handle)."""
+    centre, g, h = index_target(obj), functional_axis(obj), _unit(obj.parts["handle_axis"])
+    top = _opening_offsets(surface, centre, g, SLIDE_STEP).max()
+    probe = np.arange(0.0, 0.1, 0.001)
+    inside = surface(centre + probe[:, None] * g) < 0.0
+    if not inside.any():
+        raise DatasetError(f"{obj.instance_id}: the handle's opening has no top arm above its centre")
+    arm = centre + (probe[inside.argmax()] + 0.003) * g
+    solid = surface(arm + probe[:, None] * h) < 0.0
+    face = probe[solid.argmin()] if not solid.all() else probe[-1]
+    return np.array(
+        [centre + (top - drop) * g + (face + depth) * h for drop in HOOK_DROPS for depth in HOOK_DEPTHS]
+    )
+
+
+def hook_candidates(
+    obj: GeneratedObject, surface: _Surface, mesh_surface: _Surface, table_z: float
+) -> list[tuple[ExplicitGrasp, dict[str, Any]]]:
+    """A mug's hook grasps (:func:`hook_frame`), best first. The wrap grasp (palm on the outer bar,
+    fingers round it into the opening) holds a mug only by squeezing the bar, which the fully
+    closed fingers of this hand cannot do round an 11-16 mm bar: on 7 of the 13 default mugs none
+    of its candidates held (docs/dataset.md). Hooked under the top arm, the mug hangs from the
+    index and middle instead.
+
+    Every roll about the grip axis and pitch about the finger axis within ``HOOK_TURN_DEG``, every
+    target (:func:`_hook_targets`) and flexion of index and middle (``HOOK_FLEXIONS``) fixes a hand
+    pose with the index tip on the target; ring and little are closed out of the opening, the
+    thumb open (eval's close flexes every digit). Kept: no digit deeper than ``PENETRATION_LIMIT``
+    and the palm out of the object (``surface``: the hulls or the mesh), the hand and its straight
+    approach along its finger axis (how the stage-1 start threads it in, :func:`start_approach`)
+    ``TABLE_MARGIN`` above the table and that approach no deeper than ``PENETRATION_LIMIT`` in the
+    object. One per (roll, pitch): the least flexion, then the deepest and highest target; the
+    least turned first, at most ``HOOK_CANDIDATES``. A handle too low for the palm below it has none."""
+    lim = hand.ACTUATED_RANGE
+    turns = np.radians(np.arange(-HOOK_TURN_DEG, HOOK_TURN_DEG + 1e-9, HOOK_TURN_STEP_DEG))
+    frames = _pitched(_rotation_about(functional_axis(obj), turns) @ hook_frame(obj), turns)  # [R, T, 3, 3]
+    targets = _hook_targets(obj, mesh_surface)  # [K, 3]
+    joints = np.repeat(open_hand_joints()[None], len(HOOK_FLEXIONS), axis=0)  # [Q, 5]
+    joints[:, 2] = joints[:, 3] = HOOK_FLEXIONS
+    joints[:, 4] = lim[4, 1]
+    tips = hand.finger_points(joints)["tip"][:, _INDEX]  # [Q, 3]
+    pos = (
+        targets[None, None, :, None] - np.einsum("rtij,qj->rtqi", frames, tips)[:, :, None]
+    )  # [R, T, K, Q, 3]
+    f = np.broadcast_to(frames[:, :, None, None], (*pos.shape[:-1], 3, 3))
+    q = np.broadcast_to(joints, (*pos.shape[:-1], 5))
+
+    def clearance(at):
+        return np.minimum(
+            _capsule_clearance(surface, f, at, q, range(5)).min(axis=-1), _palm_gap(surface, f, at)
+        )
+
+    clear = clearance(pos)
+    ok = (clear >= -PENETRATION_LIMIT) & (hand_table_clearance(f, pos, q, table_z) >= TABLE_MARGIN)
+    for back in np.linspace(APPROACH_DISTANCE / APPROACH_SAMPLES, APPROACH_DISTANCE, APPROACH_SAMPLES):
+        start = pos - back * f[..., :, 0]
+        ok &= (clearance(start) >= -PENETRATION_LIMIT) & (
+            hand_table_clearance(f, start, q, table_z) >= TABLE_MARGIN
+        )
+    out = []
+    turned = np.abs(turns)[:, None] + np.abs(turns)[None, :]  # [R, T]
+    for rt in np.argsort(turned.ravel(), kind="stable"):
+        r, t = np.unravel_index(rt, turned.shape)
+        usable = ok[r, t].any(axis=0)  # [Q]
+        if not usable.any():
+            continue
+        qi = int(np.argmax(usable))  # the least flexion
+        k = int(np.argmax(ok[r, t, :, qi][_HOOK_DEEPEST_FIRST]))
+        k = int(_HOOK_DEEPEST_FIRST[k])
+        frame, hand_pos, target = frames[r, t], pos[r, t, k, qi], targets[k]
+        open_pos = target - frame @ hand.finger_points(open_hand_joints())["tip"][_INDEX]
+        touch = _capsule_clearance(surface, frame, hand_pos, joints[qi], range(5)) <= CONTACT_TOLERANCE
+        out.append(_candidate(surface, obj, frame, hand_pos, joints[qi], target, open_pos, table_z, {
+            "kind": "hook", "roll_deg": float(np.degrees(turns[r])), "pitch_deg": float(np.degrees(turns[t])),
+            "slide": 0.0, "palm_gap": float(_palm_gap(surface, frame, hand_pos)),
+            "contacts": {"middle": bool(touch[2]), "ring_little": bool(touch[3] | touch[4]), "thumb": bool(touch[0])},
+            "palm_rank": len(out), "thumb_variant": 0,
+        }))  # fmt: skip
+        if len(out) == HOOK_CANDIDATES:
+            break
+    return out
+
+
+def _surfaces(obj: GeneratedObject, hulls: np.ndarray | None) -> tuple[_Surface, _Surface, float]:
+    """What the candidates are placed against (the mesh, or the ``hulls`` the physics uses), the
+    mesh (where the trigger or opening is found) and the table's height under the upright object
+    (its lowest mesh point, or hull vertex as the env stands it)."""
+    mesh_surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
+    if hulls is None:
+        return mesh_surface, mesh_surface, float(obj.mesh.bounds[0][2])
+    return _HullSurface(hulls), mesh_surface, float(np.asarray(hulls)[..., 2].min())
+
+
 def explicit_candidates(
+    obj: GeneratedObject, hulls: np.ndarray | None = None
+) -> list[tuple[ExplicitGrasp, dict[str, Any]]]:
+    """Explicit grasps, best first: for a mug its hook grasps (:func:`hook_candidates`), then its
+    wrap grasps; for the tools the wrap grasps of their grip (:func:`wrap_candidates`). Each
+    report's ``kind`` says which. Raises :class:`DatasetError` when there are none."""
+    hooks = hook_candidates(obj, *_surfaces(obj, hulls)) if obj.category == "mug" else []
+    try:
+        return hooks + wrap_candidates(obj, hulls)
+    except DatasetError:
+        if not hooks:
+            raise
+        return hooks
+
+
+def wrap_candidates(
     obj: GeneratedObject, hulls: np.ndarray | None = None
 ) -> list[tuple[ExplicitGrasp, dict[str, Any]]]:
     """Hand poses and joint targets with the index fingertip exactly on its target, best first.
@@ -687,11 +848,7 @@ def explicit_candidates(
     table clearance (explicit and constraint hand), the index target, ``palm_rank`` and
     ``thumb_variant``. Geometry only: :func:`checked_grasps` tries them in physics.
     """
-    mesh_surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
-    if hulls is None:
-        surface, table_z = mesh_surface, float(obj.mesh.bounds[0][2])
-    else:  # what the physics touches, standing on its lowest hull vertex as the env stands it
-        surface, table_z = _HullSurface(hulls), float(np.asarray(hulls)[..., 2].min())
+    surface, mesh_surface, table_z = _surfaces(obj, hulls)
     lim = hand.ACTUATED_RANGE
     i_index = hand.ACTUATED.index("index")
     q_grid = np.linspace(lim[i_index, 0], lim[i_index, 1], 31)
@@ -784,6 +941,7 @@ def explicit_candidates(
                 "slide": float(slides[s_[n]]),
                 "palm_gap": float(gap[n]),
                 "contacts": dict(zip(("middle", "ring_little", "thumb"), map(bool, contacts[k]), strict=True)),
+                "kind": "wrap",
                 "palm_rank": int(np.flatnonzero(order == k)[0]),
                 "thumb_variant": variant,
             }))  # fmt: skip
@@ -855,7 +1013,7 @@ def checked_grasps(obj: GeneratedObject, hulls: np.ndarray, config=None) -> tupl
         raise DatasetError("; ".join(errors))
     index, report = select_grasp([g for g, _ in candidates], hulls, obj.category, config)
     grasp, geometry = candidates[index]
-    keys = ("palm_rank", "thumb_variant", "surface")
+    keys = ("kind", "palm_rank", "thumb_variant", "surface")
     return _both(obj, grasp, geometry), {**report, **{k: geometry[k] for k in keys}}
 
 
@@ -871,6 +1029,9 @@ __all__ = [
     "auto_grasps",
     "checked_grasps",
     "explicit_candidates",
+    "hook_candidates",
+    "hook_frame",
+    "wrap_candidates",
     "functional_axis",
     "index_target",
     "explicit_grasp",

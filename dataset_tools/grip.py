@@ -315,7 +315,7 @@ def reach_test(scene: GripScene, hand_pos, hand_quat, joints) -> ReachResult:
     r, dt = scene.cfg.reward, scene.cfg.env.control_dt
     joints = np.asarray(joints, float)
     offset = scene.cfg.env.init.near_offset
-    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), offset)  # the env's
+    start = start_approach(scene.hulls, hand_pos, hand_quat, float(joints[0]), offset, joints)  # the env's
     scene.place(hand_pos, hand_quat, offset, start.joints, joints, start.back)
     start_obj = scene.object_pose()[0]
     fingers = start.joints
@@ -386,7 +386,8 @@ def check_grasp(hulls: np.ndarray, category: str, hand_pos, hand_quat, joints,
                       *reach_hold_test(scene, hand_pos, hand_quat, joints, mass))  # fmt: skip
 
 
-MAX_GRIP_TRIALS = 24  # candidates the close-and-lift test tries per instance (best-ranked first)
+MAX_GRIP_TRIALS = 36  # candidates the close-and-lift test tries per instance (best-ranked first): a
+# mug's 12 hook grasps and 24 wrap grasps (two default mugs passed with their 13th and 16th wrap)
 
 
 def _score(report: GripReport, config: Config) -> tuple:

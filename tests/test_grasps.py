@@ -18,21 +18,23 @@ from fcg.dataset_tools.grasps import (
     ConstraintGrasp,
     ExplicitGrasp,
     Grasps,
+    _both,
     _slides,
     _Surface,
     _unit,
-    auto_grasps,
     explicit_candidates,
-    explicit_grasp,
     functional_axis,
     functional_frame,
     grasps_table_clearance,
     hand_table_clearance,
+    hook_candidates,
+    hook_frame,
     index_target,
     load_grasps,
     parse_grasps,
     quat_from_frame,
     save_grasps,
+    wrap_candidates,
 )
 from fcg.errors import DatasetError
 from fcg.robot import hand
@@ -158,12 +160,15 @@ def test_quat_from_frame_matches_hand_computed_rotation():
 
 @pytest.fixture(scope="module")
 def auto():
-    """Automatic grasps of two default instances per category (with the solver's report)."""
+    """Automatic wrap grasps of two default instances per category (with the solver's report):
+    the grip's power grasp, a mug's hand round its handle's outer bar (its hook grasps, which the
+    bake tries first, are tested below)."""
     out = {}
     for category in CATEGORIES:
         for index in (0, 11):
             obj = generate(category, index)
-            out[obj.instance_id] = (obj, auto_grasps(obj), *explicit_grasp(obj))
+            explicit, report = wrap_candidates(obj)[0]
+            out[obj.instance_id] = (obj, _both(obj, explicit, report), explicit, report)
     return out
 
 
@@ -237,7 +242,7 @@ def test_auto_grasps_for_the_whole_default_dataset():
     for category in CATEGORIES:
         for index in range(13):
             obj = generate(category, index)
-            _, report = explicit_grasp(obj)
+            _, report = wrap_candidates(obj)[0]
             assert 0.0 <= report["palm_gap"] <= (0.04 if category == "mug" else 0.006), (
                 obj.instance_id,
                 report,
@@ -407,13 +412,13 @@ def test_auto_grasps_clear_the_table_with_the_object_upright(auto):
 
 
 def test_mug_without_pitch_fails_its_bake_naming_the_instance(monkeypatch):
-    """mug_002's opening is too low for a flat palm: without the pitch no pose clears the table."""
+    """mug_002's opening is too low for a flat palm: without the pitch no wrap pose clears the table."""
     import fcg.dataset_tools.grasps as G
 
     obj = generate("mug", 2)
     monkeypatch.setitem(G.PITCH_LIMIT_DEG, "mug", 0.0)
     with pytest.raises(DatasetError, match=r"mug_002: no functional hand pose .* above the table"):
-        explicit_grasp(obj)
+        wrap_candidates(obj)
 
 
 def test_validate_reports_a_target_hand_in_the_table(tmp_path):
@@ -545,3 +550,63 @@ def test_eval_index_target_is_the_constraint_point_or_the_explicit_grasps_finger
         np.testing.assert_allclose(Env._index_target(inst), c.index_tip, atol=1e-6, err_msg=iid)
         moved = np.concatenate([np.add(c.index_tip, 0.01), c.hand_quat])
         np.testing.assert_allclose(Env._index_target(replace(inst, grasp_constraint=moved)), moved[:3])
+
+
+def test_hook_frame_threads_the_fingers_through_the_opening_thumb_side_up():
+    obj = generate("mug", 4)
+    frame = hook_frame(obj)
+    np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-12)
+    assert np.linalg.det(frame) == pytest.approx(1.0)
+    np.testing.assert_allclose(frame[:, 0], obj.parts["handle_axis"])  # fingers along the hole
+    assert frame[:, 2][0] < -0.9  # palm normal from the body (+x) towards the outer bar (-x)
+    assert frame[:, 1] @ _unit(obj.parts["grip_axis"]) < -0.99  # thumb side up the grip
+
+
+def test_hook_candidates_put_the_index_under_the_top_arm_beyond_the_handle():
+    """Every hook grasp of a default mug (against its mesh): the index tip on its target, just
+    under the top arm and past the handle's far face (generator's tube half width along y), the
+    middle flexed with the index, ring and little closed, nothing deeper than 3 mm, the hand above
+    the table, the least turned first."""
+    obj = generate("mug", 4)
+    surface = _Surface(obj.mesh.vertices, obj.mesh.faces)
+    hooks = hook_candidates(obj, surface, surface, float(obj.mesh.bounds[0][2]))
+    assert len(hooks) >= 3
+    centre, g = np.asarray(obj.parts["handle_opening_center"]), _unit(obj.parts["grip_axis"])
+    top_inside = obj.params["hole_height_z"] / 2 - hand.INDEX.radius
+    turned = []
+    for grasp, report in hooks:
+        assert report["kind"] == "hook" and report["index_tip_error"] < 1e-6
+        target = np.asarray(report["index_target"])
+        up = (target - centre) @ g
+        assert top_inside - 0.015 < up <= top_inside, report  # under the top arm
+        assert target[1] > obj.params["tube_half_width"] + 0.009, report  # tip beyond the far face
+        q = np.asarray(grasp.joints)
+        assert q[2] == q[3] and q[2] <= 0.45 and q[4] == hand.ACTUATED_RANGE[4, 1], q
+        assert report["min_clearance"] > -0.003 and report["palm_gap"] >= -0.003, report
+        assert report["table_clearance"] >= TABLE_MARGIN, report
+        turned.append(abs(report["roll_deg"]) + abs(report["pitch_deg"]))
+    assert turned == sorted(turned)
+
+
+def test_mug_candidates_are_hooks_then_wraps_and_tools_have_no_hooks():
+    kinds = [r["kind"] for _, r in explicit_candidates(generate("mug", 4))]
+    assert kinds[0] == "hook" and "wrap" in kinds
+    assert kinds == sorted(kinds)  # "hook" < "wrap": every hook first
+    assert {r["kind"] for _, r in explicit_candidates(generate("drill", 0))} == {"wrap"}
+
+
+def test_start_approach_backs_a_hook_out_along_its_fingers():
+    """A block right behind the palm (where backing along the palm normal would put the hand) and
+    nothing along the fingers: given the grasp's joints, the start is the hand shaped so, 5 cm
+    back along minus its finger axis; without them, the clearer of the palm's ways."""
+    from fcg.dataset_tools.grasps import START_CLEARANCE, start_approach
+
+    block = _cube([0.0, 0.0, -0.09], 0.03)[None]  # under the palm (hand frame = object frame)
+    joints = np.array([0.0, 0.0, 0.15, 0.15, hand.ACTUATED_RANGE[4, 1]])
+    a = start_approach(block, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], 0.0, 0.05, joints)
+    np.testing.assert_allclose(a.back, [-1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(a.joints, joints)
+    assert a.start_clearance >= START_CLEARANCE, a
+    b = start_approach(block, [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], 0.0, 0.05)
+    np.testing.assert_allclose(b.back, [0.0, 0.0, -1.0])  # no joints: the palm normal's way
+    assert b.start_clearance < START_CLEARANCE

@@ -332,15 +332,17 @@ class Env:
     def _start_approaches(self, hand_targets) -> list:
         """Per instance, how the near/far starts back away from the grasp and with which hand
         (``fcg.dataset_tools.grasps.start_approach``: along the palm normal or its horizontal
-        part, the open hand or a pre-shaped thumb, whichever starts clear of the object)."""
+        part, the open hand or a pre-shaped thumb, or for a hook grasp out along the fingers
+        with the grasp's hand, whichever starts clear of the object)."""
         import dataclasses
 
         from fcg.dataset_tools.grasps import start_approach
 
         out = []
         for inst, (pos, quat) in zip(self.instances, hand_targets, strict=True):
-            opposition = 0.0 if inst.grasp_explicit is None else float(inst.grasp_explicit[7])
-            a = start_approach(inst.hulls, pos, quat, opposition, self.cfg.env.init.near_offset)
+            joints = None if inst.grasp_explicit is None else np.asarray(inst.grasp_explicit[7:12])
+            opposition = 0.0 if joints is None else float(joints[0])
+            a = start_approach(inst.hulls, pos, quat, opposition, self.cfg.env.init.near_offset, joints)
             joints = np.clip(a.joints, self.hand_ctrl_range[:, 0], self.hand_ctrl_range[:, 1])
             out.append(dataclasses.replace(a, joints=joints))
         return out
