@@ -251,15 +251,21 @@ def approach_table_clearance(frames: np.ndarray, pos: np.ndarray, table_z: float
     )
 
 
-def grasps_table_clearance(grasps: Grasps, table_z: float) -> dict[str, float]:
+def grasps_table_clearance(
+    grasps: Grasps, table_z: float, hulls: np.ndarray | None = None
+) -> dict[str, float]:
     """Lowest hand point above the table plane ``table_z`` per representation: ``explicit`` (the
     hand at its target joints), ``constraint`` (the open hand with its index tip on the target),
-    and ``<kind>_approach`` (the open hand's straight approach to that pose,
-    :func:`approach_table_clearance`)."""
+    and ``<kind>_approach``: the straight approach to that pose, the open hand's along its palm
+    normal (:func:`approach_table_clearance`), or with the collision ``hulls`` the stage-1 start's
+    own way and hand (:func:`start_approach` with the explicit grasp's joints; a hook grasp's
+    pre-shaped hand comes in along its fingers). Heights are affine along a straight path, so its
+    ends decide."""
     poses = {}
+    shape = None if grasps.explicit is None else np.asarray(grasps.explicit.joints)
     if grasps.explicit is not None:
         e = grasps.explicit
-        poses["explicit"] = (np.asarray(e.hand_pos), e.hand_quat, np.asarray(e.joints))
+        poses["explicit"] = (np.asarray(e.hand_pos), e.hand_quat, shape)
     if grasps.constraint is not None:
         pos, quat = hand_pose_of_constraint(grasps.constraint)
         poses["constraint"] = (pos, quat, open_hand_joints())
@@ -267,7 +273,13 @@ def grasps_table_clearance(grasps: Grasps, table_z: float) -> dict[str, float]:
     for kind, (pos, quat, joints) in poses.items():
         frame = Rotation.from_quat(quat, scalar_first=True).as_matrix()
         out[kind] = float(hand_table_clearance(frame, pos, joints, table_z))
-        out[f"{kind}_approach"] = float(approach_table_clearance(frame, pos, table_z))
+        if hulls is None:
+            out[f"{kind}_approach"] = float(approach_table_clearance(frame, pos, table_z))
+            continue
+        opposition = 0.0 if shape is None else float(shape[0])
+        start = start_approach(hulls, pos, quat, opposition, APPROACH_DISTANCE, shape)
+        ends = np.stack([pos, pos + APPROACH_DISTANCE * start.back])
+        out[f"{kind}_approach"] = float(hand_table_clearance(frame, ends, start.joints, table_z).min())
     return out
 
 

@@ -128,23 +128,24 @@ class Problem:
 
 
 def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
-    """Target hands (and the open hand's straight approach to them, the curriculum's first stage)
-    below the table with the object upright (object frame z up, its lowest point on the table:
+    """Target hands (and the stage-1 start hand's straight approach to them, the curriculum's
+    first stage: ``grasps.start_approach`` against the collision hulls) below the table with the object upright (object frame z up, its lowest point on the table:
     the lowest collision vertex, as the env stands it, else the mesh's): such a target is
     unreachable from the curriculum's nominal start, so it is a problem, not a warning."""
     from fcg.dataset_tools.collision import load_collision
     from fcg.dataset_tools.grasps import APPROACH_DISTANCE, TABLE_TOLERANCE, grasps_table_clearance
 
-    table_z = float(meta["bbox_min"][2])
+    table_z, hulls = float(meta["bbox_min"][2]), None
     try:
-        table_z = float(load_collision(folder / "collision.npz")[..., 2].min())
+        hulls = load_collision(folder / "collision.npz")
+        table_z = float(hulls[..., 2].min())
     except NPZ_ERRORS:
-        pass  # reported by the collision check; the mesh's lowest point stands in
+        pass  # reported by the collision check; the mesh's lowest point and the open hand stand in
 
     def what(key: str) -> str:
         kind, _, approach = key.partition("_")
         return (
-            f"the open hand's {APPROACH_DISTANCE * 100:.0f} cm approach to the {kind} target"
+            f"the stage-1 start hand's {APPROACH_DISTANCE * 100:.0f} cm approach to the {kind} target"
             if approach
             else (f"the {kind} target hand")
         )
@@ -152,7 +153,7 @@ def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
     return [
         f"{GRASPS}: {what(key)} reaches {-clear * 1000:.1f} mm into the table with the object upright "
         f"(more than {TABLE_TOLERANCE * 1000:.0f} mm allowed): unreachable, re-annotate it"
-        for key, clear in grasps_table_clearance(grasps, table_z).items()
+        for key, clear in grasps_table_clearance(grasps, table_z, hulls).items()
         if clear < -TABLE_TOLERANCE
     ]
 

@@ -440,7 +440,30 @@ def test_validate_reports_a_target_hand_in_the_table(tmp_path):
     # Palm facing up: the target clears the table (back face 3 mm above it) but the approach from
     # 5 cm below does not.
     (reason,) = _grasps_in_table(tmp_path, meta, explicit(0.033, [1, 0, 0, 0]))
-    assert "the open hand's 5 cm approach to the explicit target reaches 47.0 mm" in reason
+    assert "the stage-1 start hand's 5 cm approach to the explicit target reaches 47.0 mm" in reason
+
+
+def test_grasps_table_clearance_follows_the_stage1_starts_way_with_the_hulls():
+    """A palm tilted 30 deg up (its normal's way back dips 2.5 cm) with a block behind it: with the
+    collision hulls the approach judged is the start's own, the grasp's hand backing out along its
+    fingers at the grasp's height; without them, the open hand's along the palm normal."""
+    from fcg.dataset_tools.grasps import start_approach
+
+    z = np.array([math.cos(math.pi / 6), 0.0, math.sin(math.pi / 6)])
+    x = np.array([0.0, 1.0, 0.0])
+    frame = np.column_stack([x, np.cross(z, x), z])
+    joints = [0.0, 0.0, 0.15, 0.15, float(hand.ACTUATED_RANGE[4, 1])]
+    pos = np.array([0.0, 0.0, 0.12])
+    grasps = parse_grasps({"explicit": {"hand_pos": pos.tolist(), "hand_quat": list(quat_from_frame(frame)),
+                                        "joints": joints}})  # fmt: skip
+    block = _cube([-0.12, 0.0, 0.09], 0.05)[None]  # where the palm's ways back lead
+    table_z = float(hand_table_clearance(frame, pos, np.array(joints), 0.0)) - 0.01  # the hand 1 cm above
+    start = start_approach(block, pos, grasps.explicit.hand_quat, 0.0, 0.05, joints)
+    np.testing.assert_allclose(start.back, -x, atol=1e-12)  # out along the fingers
+    with_hulls = grasps_table_clearance(grasps, table_z, block)["explicit_approach"]
+    assert with_hulls == pytest.approx(0.01, abs=1e-9)  # horizontal: the grasp's own height
+    without = grasps_table_clearance(grasps, table_z)["explicit_approach"]
+    assert without < 0.0  # the open hand backing down along the tilted normal
 
 
 def test_mug_target_hands_clear_the_table_with_the_real_robot(auto, tmp_path):
