@@ -416,9 +416,9 @@ MAX_CANDIDATES = 16  # the best-placed palms whose digits get closed
 # target that fits; index and middle flexed by these angles; the hand rolled about the grip axis
 # and pitched about its finger axis within HOOK_TURN_DEG. At most HOOK_CANDIDATES (one per roll
 # and pitch, the least turned first) go to the grip check, ahead of the wrap grasps. Measured on
-# mug_004 (every feasible pose, session 12): the middle closed out of the opening, or the hand
-# entering from the other side (thumb down, the middle over the top arm), held none of 73;
-# index and middle at 0.15 rad held 15 of 19.
+# mug_004 (all 90 feasible poses of a broader scan, session 12): with the middle closed out of the
+# opening (12 of them entering from the other side, thumb down) none of 66 held; with index and
+# middle flexed together 17 of 24 (15 of 19 at 0.15 rad).
 HOOK_DEPTHS = (0.025, 0.02, 0.015, 0.01)
 HOOK_DROPS = (0.0, SLIDE_STEP, 2 * SLIDE_STEP)
 HOOK_FLEXIONS = (0.15, 0.3, 0.45)
