@@ -549,9 +549,7 @@ class StartApproach:
 
     back: np.ndarray  # [3] unit direction from the grasp pose to the start hand pose
     joints: np.ndarray  # [5] the start hand's actuated joints
-    thumb_clearance: (
-        float  # m, the thumb's (backing out along the fingers: the hand's) smallest clearance on the way in
-    )
+    thumb_clearance: float  # m, the thumb's (out along the fingers: the hand's) least clearance on the way
     start_clearance: float  # m, the whole hand's smallest clearance at the start pose
 
 
@@ -784,8 +782,7 @@ def hook_candidates(
         if not usable.any():
             continue
         qi = int(np.argmax(usable))  # the least flexion
-        k = int(np.argmax(ok[r, t, :, qi][_HOOK_DEEPEST_FIRST]))
-        k = int(_HOOK_DEEPEST_FIRST[k])
+        k = int(_HOOK_DEEPEST_FIRST[np.argmax(ok[r, t, _HOOK_DEEPEST_FIRST, qi])])
         frame, hand_pos, target = frames[r, t], pos[r, t, k, qi], targets[k]
         open_pos = target - frame @ hand.finger_points(open_hand_joints())["tip"][_INDEX]
         touch = _capsule_clearance(surface, frame, hand_pos, joints[qi], range(5)) <= CONTACT_TOLERANCE

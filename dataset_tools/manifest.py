@@ -129,7 +129,8 @@ class Problem:
 
 def _grasps_in_table(folder: Path, meta: dict, grasps) -> list[str]:
     """Target hands (and the stage-1 start hand's straight approach to them, the curriculum's
-    first stage: ``grasps.start_approach`` against the collision hulls) below the table with the object upright (object frame z up, its lowest point on the table:
+    first stage: ``grasps.start_approach`` against the collision hulls) below the table with the
+    object upright (object frame z up, its lowest point on the table:
     the lowest collision vertex, as the env stands it, else the mesh's): such a target is
     unreachable from the curriculum's nominal start, so it is a problem, not a warning."""
     from fcg.dataset_tools.collision import load_collision
