@@ -35,6 +35,7 @@ from fcg.dataset_tools.grasps import (
     hand_pose_of_constraint,
     hand_table_clearance,
     load_grasps,
+    start_approach,
 )
 from fcg.dataset_tools.manifest import instance_dirs, read_meta
 from fcg.robot import hand
@@ -55,8 +56,9 @@ def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
     mesh_digits (against the visual mesh, m), hand_low (lowest hand geom point above the table, m),
     hand_low_analytic (the same from ``fcg.robot.hand``), ik_pos (m)}} for one baked instance.
     Cases: ``explicit`` (target joints), ``constraint`` (open hand, index tip on the target) and
-    ``<kind>_approach``: the open hand ``APPROACH_DISTANCE`` before that target along its palm
-    normal (the curriculum's first-stage start)."""
+    ``<kind>_approach``: the curriculum's first-stage start, ``APPROACH_DISTANCE`` before that
+    target (``grasps.start_approach`` with the explicit grasp's joints: the open or pre-shaped hand
+    back along the palm normal, or a hook grasp's hand out along its fingers)."""
     from fcg.env.starts import arm_chain, nominal_starts
     from fcg.robot.model import NEUTRAL_ARM_Q
     from fcg.robot.scene import build_scene
@@ -85,16 +87,20 @@ def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
         targets["explicit"] = (np.array(e.hand_pos), np.array(e.hand_quat), np.array(e.joints))
     if grasps.constraint is not None:
         targets["constraint"] = (*hand_pose_of_constraint(grasps.constraint, open_joints), open_joints)
+    shape = None if grasps.explicit is None else np.array(grasps.explicit.joints)
     out = {}
     for kind, (pos, quat, target_joints) in targets.items():
         frame = Rotation.from_quat(quat, scalar_first=True).as_matrix()
+        way = start_approach(
+            hulls, pos, quat, 0.0 if shape is None else float(shape[0]), APPROACH_DISTANCE, shape
+        )
         for case, offset, joints in (
             (kind, 0.0, target_joints),
-            (f"{kind}_approach", APPROACH_DISTANCE, open_joints),
+            (f"{kind}_approach", APPROACH_DISTANCE, way.joints),
         ):
             start = nominal_starts(
                 m, chain, np.asarray(NEUTRAL_ARM_Q), np.asarray(robot_cfg.base_pos), robot_cfg.table_height,
-                0.0, [verts], [(pos, quat)], offset,
+                0.0, [verts], [(pos, quat)], offset, [way.back],
             )  # fmt: skip
             d = mujoco.MjData(m)
             d.qpos[:] = m.qpos0
@@ -114,7 +120,7 @@ def check_instance(folder: Path, robot_cfg) -> dict[str, dict]:
                 ):
                     if pair & a and pair & b:
                         worst[name] = min(worst[name], float(c.dist))
-            hand_pos = pos - offset * frame[:, 2]
+            hand_pos = pos + offset * way.back
             mesh_clear = hand_mesh_clearance(mesh, frame, hand_pos, joints)
             out[case] = {
                 **worst,
