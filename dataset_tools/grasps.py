@@ -747,7 +747,8 @@ def hook_candidates(
     approach along its finger axis (how the stage-1 start threads it in, :func:`start_approach`)
     ``TABLE_MARGIN`` above the table and that approach no deeper than ``PENETRATION_LIMIT`` in the
     object. One per (roll, pitch): the least flexion, then the deepest and highest target; the
-    least turned first, at most ``HOOK_CANDIDATES``. A handle too low for the palm below it has none."""
+    least turned first, at most ``HOOK_CANDIDATES``. May be empty (2 of the 13 default mugs: no
+    straight way in)."""
     lim = hand.ACTUATED_RANGE
     turns = np.radians(np.arange(-HOOK_TURN_DEG, HOOK_TURN_DEG + 1e-9, HOOK_TURN_STEP_DEG))
     frames = _pitched(_rotation_about(functional_axis(obj), turns) @ hook_frame(obj), turns)  # [R, T, 3, 3]
