@@ -239,15 +239,19 @@ def hand_pose_of_constraint(
     return np.asarray(grasp.index_tip) - frame @ tip, np.asarray(grasp.hand_quat)
 
 
-def approach_table_clearance(frames: np.ndarray, pos: np.ndarray, table_z: float) -> np.ndarray:
-    """Lowest point above the table of the open hand moving straight in along its palm normal from
-    ``APPROACH_DISTANCE`` before the pose to the pose (exact: every point's height is affine in
-    the distance, so the path's lowest point is at one of its ends)."""
-    frames, pos, joints = np.asarray(frames), np.asarray(pos), open_hand_joints()
-    back = pos - APPROACH_DISTANCE * frames[..., :, 2]
+def approach_table_clearance(
+    frames: np.ndarray, pos: np.ndarray, table_z: float, back=None, joints=None
+) -> np.ndarray:
+    """Lowest point above the table of the hand (default: open) moving straight in from
+    ``APPROACH_DISTANCE`` before the pose along the unit ``back`` (default: minus its palm normal)
+    to the pose (exact: every point's height is affine in the distance, so the path's lowest
+    point is at one of its ends)."""
+    frames, pos = np.asarray(frames), np.asarray(pos)
+    joints = open_hand_joints() if joints is None else joints
+    back = -frames[..., :, 2] if back is None else back
     return np.minimum(
         hand_table_clearance(frames, pos, joints, table_z),
-        hand_table_clearance(frames, back, joints, table_z),
+        hand_table_clearance(frames, pos + APPROACH_DISTANCE * back, joints, table_z),
     )
 
 
@@ -259,8 +263,7 @@ def grasps_table_clearance(
     and ``<kind>_approach``: the straight approach to that pose, the open hand's along its palm
     normal (:func:`approach_table_clearance`), or with the collision ``hulls`` the stage-1 start's
     own way and hand (:func:`start_approach` with the explicit grasp's joints; a hook grasp's
-    pre-shaped hand comes in along its fingers). Heights are affine along a straight path, so its
-    ends decide."""
+    pre-shaped hand comes in along its fingers)."""
     poses = {}
     shape = None if grasps.explicit is None else np.asarray(grasps.explicit.joints)
     if grasps.explicit is not None:
@@ -278,8 +281,9 @@ def grasps_table_clearance(
             continue
         opposition = 0.0 if shape is None else float(shape[0])
         start = start_approach(hulls, pos, quat, opposition, APPROACH_DISTANCE, shape)
-        ends = np.stack([pos, pos + APPROACH_DISTANCE * start.back])
-        out[f"{kind}_approach"] = float(hand_table_clearance(frame, ends, start.joints, table_z).min())
+        out[f"{kind}_approach"] = float(
+            approach_table_clearance(frame, pos, table_z, start.back, start.joints)
+        )
     return out
 
 
@@ -453,6 +457,15 @@ def _palm_gap(surface: _Surface, frames: np.ndarray, pos: np.ndarray) -> np.ndar
     return surface(world).min(axis=-1)
 
 
+def _hand_clearance(surface: _Surface, frames: np.ndarray, pos: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """[...]: the whole hand's smallest clearance, palm grid and every phalanx capsule (negative:
+    inside the object); arguments broadcast as in :func:`_capsule_clearance`."""
+    return np.minimum(
+        _capsule_clearance(surface, frames, pos, joints, range(5)).min(axis=-1),
+        _palm_gap(surface, frames, pos),
+    )
+
+
 def _first_contact(clearance: np.ndarray, grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Along the last axis of ``clearance`` (joint values ``grid``, increasing): the first value
     where the digit touches, and whether it touches at all (else the last value: fully closed)."""
@@ -606,24 +619,18 @@ def start_approach(
     backs = [normal_back] + ([flat / np.linalg.norm(flat)] if np.linalg.norm(flat) > 0.3 else [])
     options = []
 
-    def start_clearance(at, shape):
-        return min(
-            float(_palm_gap(surface, frame, at)),
-            float(_capsule_clearance(surface, frame, at, shape, range(5)).min()),
-        )
-
     for back in backs:
         path = _approach_path(pos, back, distance)  # [B, 3]
         shape, thumb = _start_thumb(surface, frame, path, target_opposition)
-        option = StartApproach(back, shape, thumb, start_clearance(path[-1], shape))
+        option = StartApproach(back, shape, thumb, float(_hand_clearance(surface, frame, path[-1], shape)))
         if thumb >= CONTACT_TOLERANCE and option.start_clearance >= START_CLEARANCE:
             return option
         options.append(option)
     if joints is not None:
         shape, back = np.asarray(joints, dtype=np.float64), -frame[:, 0]
         path = _approach_path(pos, back, distance)
-        way = min(start_clearance(p, shape) for p in path[1:])
-        option = StartApproach(back, shape, way, start_clearance(path[-1], shape))
+        way = float(_hand_clearance(surface, frame, path[1:], shape).min())
+        option = StartApproach(back, shape, way, float(_hand_clearance(surface, frame, path[-1], shape)))
         if way >= -PENETRATION_LIMIT and option.start_clearance >= START_CLEARANCE:
             return option
         options.append(option)
@@ -763,18 +770,12 @@ def hook_candidates(
     f = np.broadcast_to(frames[:, :, None, None], (*pos.shape[:-1], 3, 3))
     q = np.broadcast_to(joints, (*pos.shape[:-1], 5))
 
-    def clearance(at):
-        return np.minimum(
-            _capsule_clearance(surface, f, at, q, range(5)).min(axis=-1), _palm_gap(surface, f, at)
-        )
-
-    clear = clearance(pos)
-    ok = (clear >= -PENETRATION_LIMIT) & (hand_table_clearance(f, pos, q, table_z) >= TABLE_MARGIN)
+    clear = _hand_clearance(surface, f, pos, q)
+    ok = (clear >= -PENETRATION_LIMIT) & (
+        approach_table_clearance(f, pos, table_z, -f[..., :, 0], q) >= TABLE_MARGIN
+    )
     for back in np.linspace(APPROACH_DISTANCE / APPROACH_SAMPLES, APPROACH_DISTANCE, APPROACH_SAMPLES):
-        start = pos - back * f[..., :, 0]
-        ok &= (clearance(start) >= -PENETRATION_LIMIT) & (
-            hand_table_clearance(f, start, q, table_z) >= TABLE_MARGIN
-        )
+        ok &= _hand_clearance(surface, f, pos - back * f[..., :, 0], q) >= -PENETRATION_LIMIT
     out = []
     turned = np.abs(turns)[:, None] + np.abs(turns)[None, :]  # [R, T]
     for rt in np.argsort(turned.ravel(), kind="stable"):

@@ -340,9 +340,9 @@ class Env:
 
         out = []
         for inst, (pos, quat) in zip(self.instances, hand_targets, strict=True):
-            joints = None if inst.grasp_explicit is None else np.asarray(inst.grasp_explicit[7:12])
-            opposition = 0.0 if joints is None else float(joints[0])
-            a = start_approach(inst.hulls, pos, quat, opposition, self.cfg.env.init.near_offset, joints)
+            shape = None if inst.grasp_explicit is None else np.asarray(inst.grasp_explicit[7:12])
+            opposition = 0.0 if shape is None else float(shape[0])
+            a = start_approach(inst.hulls, pos, quat, opposition, self.cfg.env.init.near_offset, shape)
             joints = np.clip(a.joints, self.hand_ctrl_range[:, 0], self.hand_ctrl_range[:, 1])
             out.append(dataclasses.replace(a, joints=joints))
         return out
