@@ -343,9 +343,12 @@ def bake_dataset(
 ) -> dict:
     """Bake the generated instances of ``config`` (and refresh the manifest); their grasps are
     checked with ``run``'s robot (``fcg.dataset_tools.grip.grip_config``; None: the default robot).
-    Returns a summary: ``{"root", "baked": [...], "skipped": [...], "failed": {id: reason}, "seconds"}``."""
+    Then the MJX grip check (``config.mjx_seeds``, :func:`fcg.dataset_tools.mjx_check.mjx_check`)
+    picks among each instance's CPU-passing grasps. Returns a summary: ``{"root", "baked": [...],
+    "skipped": [...], "failed": {id: reason}, "mjx": {...}, "seconds"}``."""
     from fcg.dataset_tools.generators import instance_id
     from fcg.dataset_tools.grip import grip_config
+    from fcg.dataset_tools.mjx_check import mjx_check
 
     grip = grip_config(run)
 
@@ -392,11 +395,13 @@ def bake_dataset(
                 if progress:
                     progress(name, done, len(wanted))
     rebaked = rebake_imported(config)
+    mjx = mjx_check(root, run, config.mjx_seeds, progress)
     write_manifest(root, config.name, settings(config))
     return {
         "root": str(root),
         "baked": baked,
         "rebaked_imported": rebaked,
+        "mjx": mjx,
         "skipped": skipped,
         "failed": failed,
         "grip_failed": sorted(b["id"] for b in baked if not b["grip_ok"]),

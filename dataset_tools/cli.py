@@ -79,16 +79,28 @@ def bake(
     with Progress(*columns, console=console) as bar:
         task = bar.add_task("baking", total=None)
 
-        def report(instance: str, done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total, description=f"baking {instance}".strip())
+        def report(what: str, done: int, total: int) -> None:
+            step = what if what.startswith("MJX") else f"baking {what}".strip()
+            bar.update(task, completed=done, total=total, description=step)
             if not console.is_terminal:  # a log file: rich draws the bar only at the end
-                console.print(f"baked {done}/{total}" + (f": {instance}" if instance else ""))
+                console.print(f"{step} {done}/{total}" if what.startswith("MJX") else
+                              f"baked {done}/{total}" + (f": {what}" if what else ""))  # fmt: skip
 
         summary = bake_dataset(config, report, run)
     console.print(
         f"baked {len(summary['baked'])}, up to date {len(summary['skipped'])}, "
         f"imported re-baked {len(summary['rebaked_imported'])}, failed {len(summary['failed'])} in {summary['seconds']:.1f} s"
     )
+    mjx = summary["mjx"]
+    if mjx["held"]:
+        kept = {name: max(held) for name, held in mjx["held"].items()}
+        never = sorted(name for name, k in kept.items() if k == 0)
+        how = "up to date" if mjx["skipped"] else f"{mjx['slots']} grasps, {mjx['seconds']:.0f} s"
+        console.print(
+            f"MJX grip check ({how}): the kept grasps held {sum(kept.values())} of "
+            f"{config.mjx_seeds * len(kept)} scripted attempts; changed: {', '.join(mjx['changed']) or 'none'}"
+            + (f"; never held: {', '.join(never)}" if never else "")
+        )
     if summary["grip_failed"]:
         err_console.print(
             f"[yellow]warning:[/] no automatic grasp of {', '.join(summary['grip_failed'])} holds the object "

@@ -1011,8 +1011,12 @@ def checked_grasps(obj: GeneratedObject, hulls: np.ndarray, config=None) -> tupl
     (:func:`fcg.dataset_tools.grip.select_grasp`: eval mode's close-and-lift at the category's
     heavy mass, the reference controller's approach from the stage-1 start), with the grip
     report (``ok`` False: no candidate tried passed both; the best one is kept and the bake
-    records the failure in meta.json ``grip``, which ``fcg dataset validate`` reports)."""
-    from fcg.dataset_tools.grip import select_grasp
+    records the failure in meta.json ``grip``, which ``fcg dataset validate`` reports).
+
+    The report's ``candidates`` are the first ``MJX_CANDIDATES`` that pass, the chosen one first
+    (each: both annotations, its kind, palm rank, thumb variant, surface and after-reach index
+    error): the bake's MJX check (``fcg.dataset_tools.mjx_check``) may pick another of them."""
+    from fcg.dataset_tools.grip import MJX_CANDIDATES, select_grasp
 
     candidates, errors = [], []
     for surface, shape in (("hulls", hulls), ("mesh", None)):  # what the physics touches first
@@ -1022,10 +1026,15 @@ def checked_grasps(obj: GeneratedObject, hulls: np.ndarray, config=None) -> tupl
             errors.append(f"{surface}: {exc}")
     if not candidates:
         raise DatasetError("; ".join(errors))
-    index, report = select_grasp([g for g, _ in candidates], hulls, obj.category, config)
-    grasp, geometry = candidates[index]
+    kept, report = select_grasp([g for g, _ in candidates], hulls, obj.category, config, keep=MJX_CANDIDATES)
     keys = ("kind", "palm_rank", "thumb_variant", "surface")
-    return _both(obj, grasp, geometry), {**report, **{k: geometry[k] for k in keys}}
+    both = [_both(obj, *candidates[i]) for i in kept]
+    passed = report.pop("passed")
+    records = [
+        {"grasps": b.to_dict(), **{k: candidates[i][1][k] for k in keys}, "index_error": e}
+        for i, b, e in zip(kept, both, passed, strict=False)  # none passed: no record
+    ]
+    return both[0], {**report, **{k: candidates[kept[0]][1][k] for k in keys}, "candidates": records}
 
 
 __all__ = [

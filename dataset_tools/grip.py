@@ -401,26 +401,35 @@ def _score(report: GripReport, config: Config) -> tuple:
     return (report.ok, report.reach.reached, h.holds, report.held_after_reach, risen, shift)
 
 
+MJX_CANDIDATES = (
+    3  # passing candidates kept per instance for the bake's MJX check (fcg.dataset_tools.mjx_check)
+)
+
+
 def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config: Config | None = None,
-                 max_trials: int = MAX_GRIP_TRIALS) -> tuple[int, dict]:  # fmt: skip
-    """Index of the first of ``candidates`` (ExplicitGrasp-like, best-ranked first) that holds
-    (:func:`hold_test`), is reached and holds after that reach (:func:`reach_hold_test`), trying
-    at most ``max_trials``; if none does, the best by :func:`_score` (a reached one first: the
-    reach test runs on the tried ones that did not hold, best first, until one is reached).
-    Returns ``(index, report)`` with the report's ``ok``, ``hold``, ``reach``, ``reach_hold``,
-    ``tried`` and ``held`` (how many of the tried held when placed)."""
+                 max_trials: int = MAX_GRIP_TRIALS, keep: int = 1) -> tuple[list[int], dict]:  # fmt: skip
+    """Indices of the first ``keep`` of ``candidates`` (ExplicitGrasp-like, best-ranked first)
+    that hold (:func:`hold_test`), are reached and hold after that reach
+    (:func:`reach_hold_test`), trying at most ``max_trials``; if none does, ``[best]`` by
+    :func:`_score` (a reached one first: the reach test runs on the tried ones that did not hold,
+    best first, until one is reached). Returns ``(indices, report)``: the report is the first
+    index's ``ok``, ``hold``, ``reach``, ``reach_hold``, with ``tried`` and ``held`` (how many of
+    the tried held when placed) and ``passed`` (each kept index's after-reach index error, m)."""
     config = Config() if config is None else config
     mass = heavy_mass(category, config)
     scene = GripScene(hulls, mass, config)
     results: dict[int, GripReport] = {}
     unreached = (ReachResult(False, 0, float("nan"), float("nan"), float("nan"), float("nan")), None)
+    passed = []
     for i, g in enumerate(candidates[:max_trials]):
         hold = hold_test(scene, g.hand_pos, g.hand_quat, g.joints, mass)
         reach = reach_hold_test(scene, g.hand_pos, g.hand_quat, g.joints, mass) if hold.holds else unreached
         results[i] = GripReport(hold, *reach)
         if results[i].ok:
-            break
-    if not any(r.ok for r in results.values()):  # the held ones' reach is known; try the others'
+            passed.append(i)
+            if len(passed) == keep:
+                break
+    if not passed:  # the held ones' reach is known; try the others'
         for i in sorted(results, key=lambda i: _score(results[i], config), reverse=True):
             if not results[i].hold.holds:
                 g = candidates[i]
@@ -429,9 +438,10 @@ def select_grasp(candidates: Sequence, hulls: np.ndarray, category: str, config:
                 )
                 if results[i].reach.reached:
                     break
-    best = max(results, key=lambda i: _score(results[i], config))
-    return best, {**results[best].to_dict(), "tried": len(results),
-                  "held": sum(r.hold.holds for r in results.values())}  # fmt: skip
+    kept = passed or [max(results, key=lambda i: _score(results[i], config))]
+    return kept, {**results[kept[0]].to_dict(), "tried": len(results),
+                  "held": sum(r.hold.holds for r in results.values()),
+                  "passed": [results[i].reach_hold.index_error for i in passed]}  # fmt: skip
 
 
 def check_instance(folder: Path, config: Config | None = None) -> GripReport:

@@ -68,6 +68,11 @@ def grip_palms(root: Path) -> set[str]:
     return {entry.get("grip_palm", UNRECORDED_PALM) for entry in instances if "grip_ok" in entry}
 
 
+def _mjx_held(mjx: dict) -> str:
+    """'held/seeds' of the grasp the bake's MJX grip check kept (``fcg.dataset_tools.mjx_check``)."""
+    return f"{mjx['held'][mjx['chosen']]}/{mjx['seeds']}"
+
+
 def build_manifest(root: Path, name: str, settings: dict) -> dict:
     """The manifest of what is on disk now; ``settings`` records the collision and SDF settings."""
     instances: dict[str, dict] = {}
@@ -86,6 +91,7 @@ def build_manifest(root: Path, name: str, settings: dict) -> dict:
                 if "grip" in meta
                 else {}
             ),
+            **({"grip_mjx": _mjx_held(meta["grip"]["mjx"])} if "mjx" in meta.get("grip", {}) else {}),
         }
         splits.setdefault(meta["split"], []).append(folder.name)
     categories = sorted({entry["category"] for entry in instances.values()})
@@ -182,6 +188,16 @@ def _grip_problem(grip: dict) -> str:
     return f"{GRASPS}: the explicit target grasp {' and '.join(why)}; best of {grip['tried']} tried"
 
 
+def _mjx_problem(grip: dict) -> str:
+    """The CPU check passed, but the bake's MJX grip check saw none of its grasps held."""
+    mjx = grip["mjx"]
+    return (
+        f"{GRASPS}: the explicit target grasp passes the CPU grip check, but the scripted approach held "
+        f"none of its CPU-passing candidates ({len(mjx['held'])}) in MJX ({mjx['seeds']} attempts each; "
+        "meta.json grip.mjx): the policy's physics drops it"
+    )
+
+
 def validate(root: Path) -> tuple[dict, list[Problem]]:
     """(manifest, problems). Problems: missing or tampered artifacts, wrong collision shape, bad
     SDF, incomplete meta, no grasp annotation, a target hand in the table with the object upright
@@ -226,6 +242,8 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                         bad(reason)
                     if "grip" in meta and not meta["grip"]["ok"]:
                         problems.append(Problem(instance, _grip_problem(meta["grip"]), warning=True))
+                    elif meta.get("grip", {}).get("mjx", {}).get("held") and not max(meta["grip"]["mjx"]["held"]):
+                        problems.append(Problem(instance, _mjx_problem(meta["grip"]), warning=True))
             except DatasetError as exc:
                 bad(str(exc))
         if (folder / "collision.npz").exists():

@@ -74,6 +74,11 @@ class DatasetConfig(Section):
     train_per_category: int = Field(10, ge=1, le=1000)
     seed: int = 0
     workers: int = Field(0, ge=0, description="parallel bake processes; 0 = number of CPUs")
+    mjx_seeds: int = Field(
+        3, ge=0, le=64,
+        description="attempts per grasp in the bake's MJX grip check, which keeps of each instance's "
+        "CPU-passing grasps the one held most often in MJX (fcg.dataset_tools.mjx_check); 0: off",
+    )  # fmt: skip
     coacd: CoacdConfig = Field(default_factory=CoacdConfig)
     collision: CollisionConfig = Field(default_factory=CollisionConfig)
     sdf: SdfConfig = Field(default_factory=SdfConfig)

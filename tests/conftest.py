@@ -32,6 +32,7 @@ FAST_BAKE = [
     "dataset.coacd.mcts_iterations=10",
     "dataset.coacd.preprocess_resolution=20",
     "dataset.sdf.resolution=16",
+    "dataset.mjx_seeds=0",  # the MJX grip check compiles an env (minutes): tests/test_dataset_mjx_check.py runs it
 ]
 
 

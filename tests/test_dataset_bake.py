@@ -27,7 +27,7 @@ FAST_COACD = CoacdConfig(
 def tiny_config(root: Path, **changes) -> DatasetConfig:
     base = dict(
         name="tiny", root=str(root), categories=["drill"], instances_per_category=2, train_per_category=1,
-        workers=2, coacd=FAST_COACD, sdf=SdfConfig(resolution=24),
+        workers=2, coacd=FAST_COACD, sdf=SdfConfig(resolution=24), mjx_seeds=0,
     )  # fmt: skip
     return DatasetConfig(**{**base, **changes})
 
@@ -360,7 +360,7 @@ def test_cli_bake_prints_a_line_per_instance_into_a_log(tmp_path, monkeypatch, c
         "dataset.name": "one", "dataset.categories": "[drill]", "dataset.instances_per_category": 1,
         "dataset.train_per_category": 1, "dataset.coacd.resolution": 300,
         "dataset.coacd.mcts_iterations": 10, "dataset.coacd.preprocess_resolution": 20,
-        "dataset.sdf.resolution": 24,
+        "dataset.sdf.resolution": 24, "dataset.mjx_seeds": 0,
     }  # fmt: skip
     _ok(["dataset", "bake", *[a for k, v in fast.items() for a in ("--set", f"{k}={v}")]])
     out = capsys.readouterr().out

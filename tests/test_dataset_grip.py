@@ -81,9 +81,10 @@ def test_select_grasp_keeps_the_best_failing_candidate_and_says_so():
         def __init__(self, z):
             self.hand_pos, self.hand_quat, self.joints = (0.0, 0.0, z), tuple(PALM_DOWN), tuple(OPEN)
 
-    index, report = grip.select_grasp([G(0.2), G(0.25)], BOX, "mug", Config(), max_trials=2)
+    kept, report = grip.select_grasp([G(0.2), G(0.25)], BOX, "mug", Config(), max_trials=2, keep=2)
     assert not report["ok"] and report["tried"] == 2 and report["held"] == 0
-    assert index in (0, 1) and report["reach"]["reached"]  # the kept one's approach is still tested
+    assert len(kept) == 1 and kept[0] in (0, 1) and report["reach"]["reached"]  # its approach is still tested
+    assert report["passed"] == []
 
 
 def test_grip_problem_names_both_failures():

@@ -63,7 +63,7 @@ def test_spray_bottles_stand_upright(tmp_path):
     """The two spray bottles that fell over with farthest-point hull vertices (fast CoACD here)."""
     config = DatasetConfig(
         name="stand", root=str(tmp_path / "stand"), categories=["spray_bottle"], instances_per_category=2,
-        train_per_category=1, workers=2, coacd=FAST_COACD, sdf=SdfConfig(resolution=16),
+        train_per_category=1, workers=2, coacd=FAST_COACD, sdf=SdfConfig(resolution=16), mjx_seeds=0,
     )  # fmt: skip
     tilts = _upright_tilts(_baked(config, tmp_path / "home"))
     assert len(tilts) == 2 and max(tilts.values()) < TILT_LIMIT_DEG, tilts
@@ -72,7 +72,9 @@ def test_spray_bottles_stand_upright(tmp_path):
 @pytest.mark.slow
 def test_default_dataset_stands_upright(tmp_path):
     """Every object of the default dataset (paper preset, its CoACD settings): ~10 min here."""
-    config = load_config(preset="paper-explicit").dataset.model_copy(update={"root": str(tmp_path / "paper")})
+    config = load_config(preset="paper-explicit").dataset.model_copy(
+        update={"root": str(tmp_path / "paper"), "mjx_seeds": 0}  # the hulls, not the grasps
+    )
     tilts = _upright_tilts(_baked(config, tmp_path / "home"))
     assert len(tilts) == len(config.categories) * config.instances_per_category
     assert max(tilts.values()) < TILT_LIMIT_DEG, {

@@ -19,12 +19,11 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from fcg.config import load_config
-from fcg.env.scripted import grasp_approach_action
 from fcg.evaluate.evaluate import eval_env
+from fcg.evaluate.scripted import scripted_attempts
 
 DEFAULT_VARIANTS = {
     "default": [],
@@ -43,59 +42,47 @@ def grip_ok(env) -> list[bool]:
     ]
 
 
-def scripted_protocol(overrides: list[str], dataset: str, steps: int) -> dict:
-    cfg = load_config("paper-explicit", [f"dataset.root={dataset}", *overrides])
+def scripted_protocol(overrides: list[str], dataset: str, steps: int, seeds: int = 1,
+                      preset: str = "paper-explicit") -> dict:  # fmt: skip
+    cfg = load_config(preset, [f"dataset.root={dataset}", *overrides])
     cfg.env.noise.enabled = False  # the controller reads the true state
     cfg.eval.num_envs = 1
     env = eval_env(cfg, "all")  # one slot per instance
-
-    def body(carry, _):
-        state, finished, success, pregrasp, nan, clearance, shift = carry
-        state = env.step(state, grasp_approach_action(env, state))  # the env's test overrides it
-        m = state.metrics
-        ends_now = state.done & ~finished
-        success = jnp.where(ends_now, m["success"] > 0.5, success)
-        clearance = jnp.where(ends_now, m["lift_clearance"], clearance)
-        shift = jnp.where(ends_now, m["index_error"], shift)
-        pregrasp = pregrasp | ((m["pregrasp"] > 0.5) & ~finished)
-        nan = nan + m["nan_reset"].astype(jnp.int32)
-        return (state, finished | state.done, success, pregrasp, nan, clearance, shift), None
-
-    @jax.jit
-    def run(rng):
-        state = env.reset(rng, 0)  # stage 1: the object upright in front of the open hand
-        z, f = jnp.zeros(env.num_envs, bool), jnp.zeros(env.num_envs)
-        init = (state, z, z, z, jnp.zeros(env.num_envs, jnp.int32), f, f)
-        return jax.lax.scan(body, init, None, length=steps)[0][1:]
-
+    # explicit: stage 1 (the object upright in front of the hand); constraint: the first stage
+    # whose success needs the lift (the paper's r_T; the reach stage's does not)
+    lifts = [i for i, st in enumerate(cfg.curriculum.stages) if st.lift_required]
+    stage = lifts[0] if cfg.env.representation == "constraint" and lifts else 0
+    play = scripted_attempts(env, steps, stage)
     started = time.time()
-    compiled = run.lower(jax.random.PRNGKey(0)).compile()
-    compile_s = time.time() - started
+    r = play(jax.random.PRNGKey(0))  # the first call compiles
+    first_call_s = time.time() - started  # compiles, then plays
     started = time.time()
-    finished, success, pregrasp, nan, clearance, shift = jax.tree.map(
-        np.asarray, compiled(jax.random.PRNGKey(0))
-    )
-    run_s = time.time() - started
+    r = play(jax.random.PRNGKey(0))
+    ms_per_step = 1000 * (time.time() - started) / int(r["steps"][0])
+    held_per_seed = [int(r["held"].sum())] + [
+        int(play(jax.random.PRNGKey(k))["held"].sum()) for k in range(1, seeds)
+    ]
     categories = np.array([i.category for i in env.instances])
     e = cfg.eval
-    tested = pregrasp & finished
+    tested = r["pregrasp"] & r["finished"]
     return {
         "instances": env.num_envs,
-        "finished": int(finished.sum()),
-        "pregrasp": int(pregrasp.sum()),
-        "held": int((success & finished).sum()),
-        "held_by_category": {
-            c: int((success & finished)[categories == c].sum()) for c in np.unique(categories)
-        },
-        "not_lifted": int((tested & (clearance < e.lift_fraction * e.lift_height)).sum()),
-        "index_off_target": int((tested & (shift >= e.index_tolerance)).sum()),
-        "index_error_cm_median": round(100 * float(np.median(shift[tested])), 1) if tested.any() else None,
+        "finished": int(r["finished"].sum()),
+        "pregrasp": int(r["pregrasp"].sum()),
+        "held": int(r["held"].sum()),
+        "held_by_category": {c: int(r["held"][categories == c].sum()) for c in np.unique(categories)},
+        "not_lifted": int((tested & (r["lift_clearance"] < e.lift_fraction * e.lift_height)).sum()),
+        "index_off_target": int((tested & (r["index_error"] >= e.index_tolerance)).sum()),
+        "index_error_cm_median": round(100 * float(np.median(r["index_error"][tested])), 1)
+        if tested.any()
+        else None,
         "grip_ok_dropped": [
-            i.name for i, ok, s in zip(env.instances, grip_ok(env), success, strict=True) if ok and not s
+            i.name for i, ok, s in zip(env.instances, grip_ok(env), r["held"], strict=True) if ok and not s
         ],
-        "nan_resets": int(nan.sum()),
-        "compile_s": round(compile_s, 1),
-        "ms_per_step": round(1000 * run_s / steps, 1),
+        "nan_resets": int(r["nan_resets"].sum()),
+        "held_per_seed": held_per_seed,  # seed 0 (the rest of this dict) and keys 1.. (the mass, drawn per attempt)
+        "first_call_s": round(first_call_s, 1),
+        "ms_per_step": round(ms_per_step, 1),
     }
 
 
@@ -154,6 +141,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=400, help="control steps (approach, then 300 at most)")
     p.add_argument("--variant", action="append", default=[], help="NAME=key=value,key=value")
     p.add_argument("--cpu", action="store_true", help="CPU MuJoCo instead of the MJX env")
+    p.add_argument("--seeds", type=int, default=1, help="MJX: attempts per instance (keys 0..N-1)")
+    p.add_argument("--preset", default="paper-explicit", help="MJX: paper-constraint for that representation")
     args = p.parse_args()
     variants = DEFAULT_VARIANTS
     if args.variant:
@@ -162,7 +151,7 @@ def main() -> None:
         result = (
             cpu_protocol(overrides, args.dataset)
             if args.cpu
-            else scripted_protocol(overrides, args.dataset, args.steps)
+            else scripted_protocol(overrides, args.dataset, args.steps, args.seeds, args.preset)
         )
         print(name, overrides, result, flush=True)
 

@@ -81,7 +81,7 @@ class Instance:
     split: str = ""  # 'train' or 'test' (meta.json); '' where the instance comes from no dataset
 
 
-def _grasp_arrays(grasps: dict, where: str) -> tuple[np.ndarray | None, np.ndarray | None]:
+def grasp_arrays(grasps: dict, where: str) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The explicit ``[12]`` and constraint ``[7]`` targets; a kind the file lacks is None."""
     if not isinstance(grasps, dict) or not ({"explicit", "constraint"} & set(grasps)):
         raise DatasetError(f"{where}: expected 'explicit' and/or 'constraint' grasps (docs/architecture.md)")
@@ -121,7 +121,7 @@ def load_instance(folder: str | Path) -> Instance:
     category = meta.get("category")
     if category not in CATEGORIES:
         raise DatasetError(f"{folder / 'meta.json'}: category {category!r} is not one of {CATEGORIES}")
-    explicit, constraint = _grasp_arrays(grasps, str(folder / "grasps.json"))
+    explicit, constraint = grasp_arrays(grasps, str(folder / "grasps.json"))
     split = str(meta.get("split", ""))
     return Instance(folder.name, category, hulls, sdf, origin.reshape(3), voxel, explicit, constraint, split)
 
