@@ -242,7 +242,7 @@ def test_step_parts_are_timed_on_the_batched_state(explicit_env):
     env, reset, step = explicit_env
     action = jnp.zeros((env.num_envs, env.action_size))
     state = step(reset(jax.random.PRNGKey(0)), action)
-    parts = time_step_parts(env, state, action, repeats=2)
+    parts, compiles = time_step_parts(env, state, action, repeats=2)
     assert set(parts) == {
         "step",
         "physics",
@@ -255,6 +255,10 @@ def test_step_parts_are_timed_on_the_batched_state(explicit_env):
     }
     assert all(np.isfinite(ms) and ms > 0 for name, ms in parts.items() if name != "control")
     assert parts["control"] == pytest.approx(parts["step"] - parts["physics"])
+    assert set(compiles) == set(parts) - {"control"}
+    assert (
+        compiles["step"]["hlo_ops"] > compiles["mjx_step"]["hlo_ops"] > compiles["collision"]["hlo_ops"] > 0
+    )
 
 
 @pytest.mark.slow

@@ -68,14 +68,18 @@ def bench_env(env, steps: int, seed: int = 0, breakdown: bool = False) -> dict:
         "host": stdlib_platform.node(),
     }
     if breakdown:
-        result["breakdown_ms"] = time_step_parts(env, state, actions[0], repeats=max(steps // 3, 3))
+        result["breakdown_ms"], result["breakdown_compile"] = time_step_parts(
+            env, state, actions[0], repeats=max(steps // 3, 3)
+        )
+        # the step was compiled above (its lowering is cached in memory): its figure is that first call's
+        result["breakdown_compile"]["step"].update(trace_s=0.0, compile_s=t_compile)
     return result
 
 
-def time_step_parts(env, state, action, repeats: int) -> dict[str, float]:
+def time_step_parts(env, state, action, repeats: int) -> tuple[dict[str, float], dict[str, dict]]:
     """Milliseconds per call, for the whole batch, of the control step and of its parts, each
     jitted alone on the same batched state: where the step's time goes (issue 7: profile, then
-    cut). The parts overlap (``physics`` holds the substeps' ``mjx.step`` calls, ``mjx_step``
+    cut); and per part its trace and compile seconds and optimized HLO size (the compile target). The parts overlap (``physics`` holds the substeps' ``mjx.step`` calls, ``mjx_step``
     holds ``collision`` and ``solve``); ``control`` = step - physics is the IK, observation,
     reward, termination and auto-reset together, ``reset_draw`` the auto-reset alone."""
     import jax
@@ -110,16 +114,30 @@ def time_step_parts(env, state, action, repeats: int) -> dict[str, float]:
             info["instance_id"],
         ),
     )
-    times = {}
+    times, compiles = {}, {}
     for name, (fn, args) in parts.items():
-        jax.block_until_ready(fn(*args))  # compile
+        t0 = time.perf_counter()
+        lowered = fn.lower(*args)
+        t1 = time.perf_counter()
+        compiled = lowered.compile()  # a persistent-cache hit loads it instead
+        t2 = time.perf_counter()
+        compiles[name] = {"trace_s": t1 - t0, "compile_s": t2 - t1, "hlo_ops": hlo_ops(compiled.as_text())}
+        jax.block_until_ready(compiled(*args))
         t0 = time.perf_counter()
         for _ in range(repeats):
-            out = fn(*args)
+            out = compiled(*args)
         jax.block_until_ready(out)
         times[name] = 1e3 * (time.perf_counter() - t0) / repeats
     times["control"] = times["step"] - times["physics"]
-    return times
+    return times, compiles
+
+
+def hlo_ops(text: str) -> int:
+    """Instructions in an optimized HLO module's text (``name = type op(...)`` lines): the size of
+    what the backend compiles, which its compile time grows with."""
+    return sum(
+        1 for line in text.splitlines() if " = " in line and not line.lstrip().startswith(("HloModule", "//"))
+    )
 
 
 def _peak_memory_gb() -> float | None:
@@ -139,6 +157,10 @@ def print_table(result: dict) -> None:
         if key == "breakdown_ms":
             for part, ms in value.items():
                 table.add_row(f"{part} (ms per batched call)", f"{ms:.4g}")
+        elif key == "breakdown_compile":
+            for part, c in value.items():
+                table.add_row(f"{part} (trace / compile s, HLO ops)",
+                              f"{c['trace_s']:.1f} / {c['compile_s']:.1f}, {c['hlo_ops']}")  # fmt: skip
         else:
             table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
