@@ -242,7 +242,9 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                         bad(reason)
                     if "grip" in meta and not meta["grip"]["ok"]:
                         problems.append(Problem(instance, _grip_problem(meta["grip"]), warning=True))
-                    elif meta.get("grip", {}).get("mjx", {}).get("held") and not max(meta["grip"]["mjx"]["held"]):
+                    elif meta.get("grip", {}).get("mjx", {}).get("held") and not max(
+                        meta["grip"]["mjx"]["held"]
+                    ):
                         problems.append(Problem(instance, _mjx_problem(meta["grip"]), warning=True))
             except DatasetError as exc:
                 bad(str(exc))
