@@ -240,12 +240,11 @@ def validate(root: Path) -> tuple[dict, list[Problem]]:
                     grasps = load_grasps(folder / GRASPS, bounds=(meta["bbox_min"], meta["bbox_max"]))
                     for reason in _grasps_in_table(folder, meta, grasps):
                         bad(reason)
-                    if "grip" in meta and not meta["grip"]["ok"]:
-                        problems.append(Problem(instance, _grip_problem(meta["grip"]), warning=True))
-                    elif meta.get("grip", {}).get("mjx", {}).get("held") and not max(
-                        meta["grip"]["mjx"]["held"]
-                    ):
-                        problems.append(Problem(instance, _mjx_problem(meta["grip"]), warning=True))
+                    grip = meta.get("grip", {})
+                    if grip and not grip["ok"]:
+                        problems.append(Problem(instance, _grip_problem(grip), warning=True))
+                    elif grip.get("mjx", {}).get("held") and not max(grip["mjx"]["held"]):
+                        problems.append(Problem(instance, _mjx_problem(grip), warning=True))
             except DatasetError as exc:
                 bad(str(exc))
         if (folder / "collision.npz").exists():
