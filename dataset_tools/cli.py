@@ -80,10 +80,11 @@ def bake(
         task = bar.add_task("baking", total=None)
 
         def report(what: str, done: int, total: int) -> None:
-            step = what if what.startswith("MJX") else f"baking {what}".strip()
+            mjx = what.startswith("MJX")  # the MJX grip check's seeds, after the instances
+            step = what if mjx else f"baking {what}".strip()
             bar.update(task, completed=done, total=total, description=step)
             if not console.is_terminal:  # a log file: rich draws the bar only at the end
-                console.print(f"{step} {done}/{total}" if what.startswith("MJX") else
+                console.print(f"{step} {done}/{total}" if mjx else
                               f"baked {done}/{total}" + (f": {what}" if what else ""))  # fmt: skip
 
         summary = bake_dataset(config, report, run)

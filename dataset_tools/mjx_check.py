@@ -123,7 +123,7 @@ def _record(folder: Path, meta: dict, result: dict) -> bool:
     from fcg.dataset_tools.bake import _readable
 
     chosen = meta["grip"]["candidates"][result["chosen"]]["grasps"]
-    previous = read_meta(folder)["grip"].get("mjx", {}).get("chosen", 0)
+    previous = meta["grip"].get("mjx", {}).get("chosen", 0)  # meta: the folder's meta.json as read
     with atomic_dir(folder) as tmp:
         for path in folder.iterdir():
             if path.name not in (GRASPS, "meta.json"):
