@@ -151,6 +151,32 @@ def test_random_policy_does_not_reach_grasp_in_an_episode(explicit_env):
 
 
 @pytest.mark.slow
+def test_auto_reset_is_the_fresh_draw_of_the_steps_key(explicit_env):
+    """The step settles the stepped state and the auto-reset's draw in one vmapped call over the
+    pair: a timed-out env's new episode must be what ``_reset_one`` draws from the key the step
+    splits off for it, and its final obs the obs the same step gives when the episode goes on."""
+    env, reset, step = explicit_env
+    s = reset(jax.random.PRNGKey(4))
+    action = jnp.tile(jnp.array([0.3, -0.2, 0.1, 0.2, 0.0, -0.1, 0.5, 0.5, 0.5, 0.5, 0.5]), (2, 1))
+    going_on = step(s, action)
+    last = s.info["step"] + env.episode_steps - 1
+    ended = step(s.replace(info={**s.info, "step": last}), action)
+    assert np.all(np.asarray(ended.done)) and not np.any(np.asarray(going_on.done))
+    k_reset = jax.vmap(lambda k: jax.random.split(k, 3)[1])(s.info["rng"])
+    d, obs, privileged, info = jax.jit(jax.vmap(env._reset_one))(k_reset, s.info["stage"], s.info["instance_id"])
+    np.testing.assert_allclose(np.asarray(ended.obs), np.asarray(obs), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(ended.privileged_obs), np.asarray(privileged), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(ended.data.xpos), np.asarray(d.xpos), atol=1e-6)
+    for key in ("instance_id", "step", "rng"):
+        np.testing.assert_array_equal(np.asarray(ended.info[key]), np.asarray(info[key]))
+    np.testing.assert_allclose(np.asarray(ended.info["mass"]), np.asarray(info["mass"]), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(ended.info["final_obs"]), np.asarray(going_on.obs), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(ended.reward), np.asarray(going_on.reward), rtol=1e-5, atol=1e-4)
+    # the fresh draw differs from the episode that ended (so the comparisons above could fail)
+    assert not np.allclose(np.asarray(ended.obs), np.asarray(going_on.obs), atol=1e-3)
+
+
+@pytest.mark.slow
 def test_1000_resets_cover_instances_and_20_40_40():
     cfg = load_config("smoke")
     insts = _instances()

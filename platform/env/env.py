@@ -583,8 +583,10 @@ class Env:
         random_q = self.arm_bank[jax.random.randint(rng, (), 0, self.arm_bank.shape[0])]
         return jnp.where(random_start(placement), random_q, self.nominal_arm[inst])
 
-    def _reset_one(self, rng, stage, slot_instance):
-        """A fresh episode; its instance is drawn at random (train) or ``slot_instance`` (eval)."""
+    def _draw_one(self, rng, stage, slot_instance):
+        """A fresh episode's data and info, its kinematics not yet computed (:meth:`_settle` does
+        that); its instance is drawn at random (train) or ``slot_instance`` (eval). Returns
+        ``(data, info, observation key)``."""
         k_inst, k_mass, k_arm, k_obj, k_obs, k_next = jax.random.split(rng, 6)
         if self.mode == "eval":
             inst = slot_instance
@@ -593,9 +595,7 @@ class Env:
         cat = self.category_of[inst]
         clip = self.cfg.env.mass.clip_sigma
         mass = self.mass_mean[cat] + self.mass_std[cat] * jnp.clip(jax.random.normal(k_mass), -clip, clip)
-        model = self._model_of(inst, mass)
         placement = self.stage_placement[stage]
-        d0 = self._data0
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         # near/far: the instance's start hand (open, or a pre-shaped thumb); full/upright: the open hand
         fingers = jnp.where(
@@ -609,8 +609,6 @@ class Env:
         qpos = qpos.at[self.object_qpos + 3 : self.object_qpos + 7].set(obj_quat)
         ctrl = jnp.zeros(self.mj_model.nu).at[self.arm_act].set(arm_q)
         ctrl = ctrl.at[self.hand_act].set(fingers)
-        # kinematics only: the next mjx.step runs the full forward pass (collisions) itself
-        d = mjx.com_pos(model, mjx.kinematics(model, d0.replace(qpos=qpos, ctrl=ctrl)))
         info = {
             "rng": k_next,
             "instance_id": inst,
@@ -623,9 +621,29 @@ class Env:
             "init_side": side,  # index into START_SIDES (a 'full' placement's; the others stand upright)
             **self._grasp_test_info(),
         }
+        return self._data0.replace(qpos=qpos, ctrl=ctrl), info, k_obs
+
+    def _settle(self, d, info, k_obs):
+        """Kinematics, quantities and observation of a data whose positions are new (a physics step
+        or a fresh draw). Kinematics only: the next ``mjx.step`` runs the full forward pass
+        (collisions) itself. The step runs it once over the pair (stepped, fresh draw), so XLA
+        compiles this code once, not twice (docs/performance.md, session 14)."""
+        model = self._model_of(info["instance_id"], info["mass"])
+        d = mjx.com_pos(model, mjx.kinematics(model, d))
         q = self._quantities(model, d, info)
-        info["prev"] = self._prev(q)
         obs, privileged = self._observe(k_obs, q, d, info)
+        return d, q, obs, privileged
+
+    @staticmethod
+    def _settle_info(info: dict) -> dict:
+        """The info fields :meth:`_settle` reads (the pair it runs over stacks only these)."""
+        return {k: info[k] for k in ("instance_id", "category", "mass")}
+
+    def _reset_one(self, rng, stage, slot_instance):
+        """A fresh episode: ``(data, obs, privileged obs, info)``."""
+        d, info, k_obs = self._draw_one(rng, stage, slot_instance)
+        d, q, obs, privileged = self._settle(d, info, k_obs)
+        info["prev"] = self._prev(q)
         return d, obs, privileged, info
 
     # ---------------------------------------------------------------- public API
@@ -704,9 +722,20 @@ class Env:
         ctrl = d.ctrl.at[self.arm_act].set(arm_q).at[self.hand_act].set(fingers)
         d = d.replace(ctrl=ctrl)
         d = jax.lax.fori_loop(0, self.cfg.env.substeps, lambda _, x: mjx.step(model, x), d)
-        d = mjx.com_pos(model, mjx.kinematics(model, d))  # positions-derived fields of the new state
         info = {**info, "finger_target": fingers, "step": info["step"] + 1}
-        q = self._quantities(model, d, info)
+        k_obs, k_reset, k_next = jax.random.split(info["rng"], 3)
+        # the auto-reset's fresh draw (kept where the episode ends), settled in one call with the
+        # stepped state: their kinematics, quantities and observations are compiled once
+        d_new, info_new, k_obs_new = self._draw_one(k_reset, info["stage"], info["instance_id"])
+        pair = jax.tree_util.tree_map(
+            lambda old, new: jnp.stack([old, new]),
+            (d, self._settle_info(info), k_obs),
+            (d_new, self._settle_info(info_new), k_obs_new),
+        )
+        settled = jax.vmap(self._settle)(*pair)
+        d, q, obs, privileged = jax.tree_util.tree_map(lambda x: x[0], settled)
+        d_new, q_new, obs_new, priv_new = jax.tree_util.tree_map(lambda x: x[1], settled)
+        info_new["prev"] = self._prev(q_new)
         total, contributions, success = self._rewards(info["prev"], q, info)
         success, finished, testing, outcome_metrics, test_info = self._outcome(success, q, info)
         bad = ~(
@@ -723,8 +752,6 @@ class Env:
         fell = fell & ~bad
         done = finished | fell | timeout | bad
         truncated = timeout & ~(finished | fell | bad)
-        k_obs, k_reset, k_next = jax.random.split(info["rng"], 3)
-        obs, privileged = self._observe(k_obs, q, d, info)
         safe = lambda x: jnp.where(bad, 0.0, x)  # noqa: E731 (no NaN leaks into the learner)
         metrics = {f"reward/{t}": safe(v) for t, v in contributions.items()}
         metrics.update(
@@ -739,8 +766,7 @@ class Env:
             **{k: jnp.where(bad, 0.0, v.astype(jnp.float32)) for k, v in outcome_metrics.items()},
         )
         info = {**info, **test_info, "prev": self._prev(q), "rng": k_next, "truncated": truncated}
-        # auto-reset: a fresh draw for done envs (the step's own obs is kept as final_obs)
-        d_new, obs_new, priv_new, info_new = self._reset_one(k_reset, info["stage"], info["instance_id"])
+        # auto-reset: the fresh draw for done envs (the step's own obs is kept as final_obs)
         pick = lambda new, old: jnp.where(done, new, old)  # noqa: E731
         d_out = jax.tree_util.tree_map(pick, d_new, d)
         info_out = jax.tree_util.tree_map(pick, info_new, {k: info[k] for k in info_new})
