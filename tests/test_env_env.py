@@ -163,7 +163,9 @@ def test_auto_reset_is_the_fresh_draw_of_the_steps_key(explicit_env):
     ended = step(s.replace(info={**s.info, "step": last}), action)
     assert np.all(np.asarray(ended.done)) and not np.any(np.asarray(going_on.done))
     k_reset = jax.vmap(lambda k: jax.random.split(k, 3)[1])(s.info["rng"])
-    d, obs, privileged, info = jax.jit(jax.vmap(env._reset_one))(k_reset, s.info["stage"], s.info["instance_id"])
+    d, obs, privileged, info = jax.jit(jax.vmap(env._reset_one))(
+        k_reset, s.info["stage"], s.info["instance_id"]
+    )
     np.testing.assert_allclose(np.asarray(ended.obs), np.asarray(obs), atol=1e-5)
     np.testing.assert_allclose(np.asarray(ended.privileged_obs), np.asarray(privileged), atol=1e-5)
     np.testing.assert_allclose(np.asarray(ended.data.xpos), np.asarray(d.xpos), atol=1e-6)
