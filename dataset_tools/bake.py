@@ -15,7 +15,6 @@ Caching, so that a re-bake with nothing changed is a no-op:
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import multiprocessing
 import os
@@ -38,6 +37,7 @@ from fcg.dataset_tools.paths import cache_dir, dataset_root
 from fcg.dataset_tools.sdf import compute_sdf, load_sdf, save_sdf
 from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_dir, write_bytes, write_json
+from fcg.utils.code_version import source_hash
 
 STEP_MODULES = {
     "collision": ("fcg.dataset_tools.decompose", "fcg.dataset_tools.collision"),
@@ -51,22 +51,6 @@ STEP_MODULES = {
                   "fcg.dataset_tools.grip", "fcg.robot.model", "fcg.robot.scene", "fcg.env.scripted"),
 }  # fmt: skip
 HASHED_ARTIFACTS = ("visual.obj", "collision.npz", "sdf.npz")  # grasps.json may be re-annotated later
-
-
-def source_hash(*modules: str) -> str:
-    """sha256 over the source files of the named modules (a package: every .py file under it).
-    This is the "code version" in the bake keys: editing a step re-runs that step."""
-    digest = hashlib.sha256()
-    for name in modules:
-        spec = importlib.util.find_spec(name)
-        if spec is None or spec.origin is None:
-            raise ModuleNotFoundError(name)
-        origin = Path(spec.origin)
-        files = sorted(origin.parent.rglob("*.py")) if spec.submodule_search_locations else [origin]
-        for path in files:
-            digest.update(str(path.relative_to(origin.parent)).encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def _key(*parts) -> str:

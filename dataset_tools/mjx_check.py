@@ -32,7 +32,10 @@ from fcg.errors import DatasetError
 from fcg.utils.atomic import atomic_dir, write_json
 
 MJX_STEPS = 400  # control steps per attempt at most: eval's 300-step approach and the 75-step test
-CODE = ("fcg.dataset_tools.mjx_check", "fcg.evaluate.scripted", "fcg.env", "fcg.robot")
+# the code the attempts run: the key hashes these modules and every fcg module they import
+# (fcg.utils.code_version.import_closure), and this file, so that an edit of a CLI, a renderer or
+# the trainer does not re-run the check
+CODE = ("fcg.dataset_tools.grip", "fcg.env.env", "fcg.evaluate.scripted")
 
 
 def choose(held: list[int] | np.ndarray) -> int:
@@ -42,10 +45,19 @@ def choose(held: list[int] | np.ndarray) -> int:
 
 def check_key(metas: dict[str, dict], grip: Config, seeds: int) -> str:
     """What the check's outcome depends on: each instance's candidates, the config, the code."""
-    from fcg.dataset_tools.bake import _key, source_hash
+    from fcg.dataset_tools.bake import _key
+    from fcg.utils.code_version import closure_hash, source_hash
 
     candidates = {name: meta["grip"]["candidates"] for name, meta in sorted(metas.items())}
-    return _key("mjx", candidates, grip.model_dump(mode="json"), seeds, MJX_STEPS, source_hash(*CODE))
+    return _key(
+        "mjx",
+        candidates,
+        grip.model_dump(mode="json"),
+        seeds,
+        MJX_STEPS,
+        closure_hash(*CODE),
+        source_hash(__name__),
+    )
 
 
 def _candidates(folder: Path, meta: dict) -> list:

@@ -3,6 +3,7 @@ a bad import writes nothing, artifacts are reused per step."""
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import time
@@ -365,3 +366,46 @@ def test_cli_bake_prints_a_line_per_instance_into_a_log(tmp_path, monkeypatch, c
     _ok(["dataset", "bake", *[a for k, v in fast.items() for a in ("--set", f"{k}={v}")]])
     out = capsys.readouterr().out
     assert "baked 0/1\n" in out and "baked 1/1: drill_000" in out and "baked 1, up to date 0" in out
+
+
+def _write_package(root, files: dict[str, str]) -> None:
+    for rel, text in files.items():
+        path = root / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+
+
+def test_import_closure_follows_absolute_relative_and_lazy_imports(tmp_path, monkeypatch):
+    from fcg.utils.code_version import closure_hash, import_closure
+
+    _write_package(
+        tmp_path,
+        {
+            "clpkg/__init__.py": "",
+            "clpkg/a.py": "import os\nfrom clpkg import b\nfrom .sub import d\ndef f():\n    from .c import g\n",
+            "clpkg/b.py": "X = 1\n",
+            "clpkg/c.py": "from clpkg.b import X\ng = X\n",
+            "clpkg/sub/__init__.py": "",
+            "clpkg/sub/d.py": "from ..b import X\n",
+            "clpkg/unused.py": "from clpkg import a\n",
+        },
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    expected = ["clpkg", "clpkg.a", "clpkg.b", "clpkg.c", "clpkg.sub", "clpkg.sub.d"]
+    assert import_closure("clpkg.a", within="clpkg") == expected
+    before = closure_hash("clpkg.a", within="clpkg")
+    # the code version changes with a module the closure reaches lazily, not with one it never imports
+    (tmp_path / "clpkg/unused.py").write_text("Y = 2\n")
+    assert closure_hash("clpkg.a", within="clpkg") == before
+    (tmp_path / "clpkg/c.py").write_text("from clpkg.b import X\ng = X + 1\n")
+    assert closure_hash("clpkg.a", within="clpkg") != before
+
+
+def test_the_mjx_checks_code_version_skips_clis_and_covers_the_physics():
+    from fcg.dataset_tools.mjx_check import CODE
+    from fcg.utils.code_version import import_closure
+
+    closure = set(import_closure(*CODE))
+    assert {"fcg.env.env", "fcg.env.rewards", "fcg.robot.scene", "fcg.robot.model", "fcg.config"} <= closure
+    assert not closure & {"fcg.env.cli", "fcg.robot.cli", "fcg.robot.render", "fcg.train.trainer", "fcg.cli"}
