@@ -26,6 +26,9 @@ def test_paper_presets_carry_the_papers_constants():
     constraint = load_config("paper-constraint")
     assert explicit.env.representation == "explicit" and len(explicit.curriculum.stages) == 2
     assert constraint.env.representation == "constraint" and len(constraint.curriculum.stages) == 3
+    # r_man off until the full stage in both (the paper's first stage, split in two for the constraint)
+    assert [s.disabled_terms for s in explicit.curriculum.stages] == [["r_man"], []]
+    assert [s.disabled_terms for s in constraint.curriculum.stages] == [["r_man"], ["r_man"], []]
     assert explicit.ppo.gamma == 0.95 and explicit.ppo.hidden_sizes == [512, 256, 128]
     assert explicit.ppo.num_envs == 16384
     scales = explicit.reward.scales

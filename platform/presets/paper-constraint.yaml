@@ -2,9 +2,14 @@
 env:
   representation: constraint
 curriculum:
+  # The paper (Sec. "Curriculum" of the constraint representation) extends the explicit
+  # curriculum, whose first stage disables r_man, by splitting that first stage in two: reach
+  # (very close, no lift), then lift ("otherwise the same as step 1"); the full reward comes with
+  # the full stage. With r_man on in the reach stage, r_orient (x500) outweighed r_ip ~100 to 1
+  # and D_ip did not fall in 300 k CPU steps (docs/results.md, session 14).
   stages:
-    - {name: reach, placement: near, lift_required: false, advance_success: 0.5}
-    - {name: lift, placement: far, lift_required: true, advance_success: 0.5}
+    - {name: reach, placement: near, lift_required: false, disabled_terms: [r_man], advance_success: 0.5}
+    - {name: lift, placement: far, lift_required: true, disabled_terms: [r_man], advance_success: 0.5}
     - {name: full, placement: full, lift_required: true, advance_success: 1.0}
 ppo:
   num_envs: 16384
