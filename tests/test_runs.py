@@ -295,6 +295,20 @@ def test_best_success_prefers_the_pooled_window_over_a_one_episode_line(registry
     assert _summary(old)["best_success"] == 0.5
 
 
+def test_best_success_skips_a_window_of_too_few_episodes(registry, config):
+    """A stage's first pooled window (1 of 1 episode) is not the run's best."""
+    from fcg.runs.cli import MIN_WINDOW_EPISODES, _summary
+
+    run = registry.create(config, name="few")
+    with run.metrics_writer(tensorboard=False) as w:
+        w.log(100, {"curriculum/window_success": 1.0, "curriculum/window_episodes": 1.0})
+        w.log(
+            200, {"curriculum/window_success": 0.05, "curriculum/window_episodes": float(MIN_WINDOW_EPISODES)}
+        )
+        w.log(300, {"curriculum/window_success": 0.03, "curriculum/window_episodes": 400.0})
+    assert _summary(run)["best_success"] == 0.05
+
+
 def test_best_success_is_the_last_stage_reached(registry, config, tmp_path):
     """96 % in the easy first stage must not stand as the best of a run at 2 % in the full task."""
     from fcg.runs.cli import _best_cell, _summary

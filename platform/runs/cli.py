@@ -31,6 +31,11 @@ def _duration(meta: dict) -> str:
     return f"{seconds // 3600}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
 
 
+# A pooled window of fewer episodes is not a success rate worth calling a run's best (a stage's
+# first window can be 1 of 1). Runs logged before the count was (session 14) are taken as they are.
+MIN_WINDOW_EPISODES = 50
+
+
 def _summary(run: Run) -> dict:
     """Last step, and the best success in the last curriculum stage the run reached (``stage``,
     counted from 0; None for runs without a curriculum record): the best of
@@ -44,6 +49,8 @@ def _summary(run: Run) -> dict:
         new_stage = record.get("curriculum/stage")
         if isinstance(new_stage, (int, float)) and (stage is None or new_stage > stage):
             stage, best = int(new_stage), dict.fromkeys(best)
+        if record.get("curriculum/window_episodes", MIN_WINDOW_EPISODES) < MIN_WINDOW_EPISODES:
+            record = {k: v for k, v in record.items() if k != "curriculum/window_success"}
         for key, value in best.items():
             new = record.get(key)
             if isinstance(new, (int, float)) and not math.isnan(new):

@@ -166,6 +166,7 @@ def summarize(
     window_episodes, window_successes = scheduler.window_counts()
     if window_episodes.sum() > 0:  # pooled over every instance's recent episodes: steadier than train/success
         out["curriculum/window_success"] = float(window_successes.sum() / window_episodes.sum())
+        out["curriculum/window_episodes"] = float(window_episodes.sum())  # how far to trust it
     for key, value in window.metric_sums.items():
         if key == "success":
             continue
