@@ -201,6 +201,9 @@ class _CountingState:
     info: dict
     metrics: dict
 
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
 
 class _FixedLengthEnv:
     """Env i plays instance i; its episodes last ``LENGTHS[i]`` steps and succeed iff ``SUCCEEDS[i]``."""
@@ -210,7 +213,12 @@ class _FixedLengthEnv:
 
     def _state(self, t, done):
         zeros = jnp.zeros((2, 1))
-        info = {"t": t, "instance_id": jnp.arange(2), "truncated": jnp.zeros(2, bool)}
+        info = {
+            "t": t,
+            "instance_id": jnp.arange(2),
+            "truncated": jnp.zeros(2, bool),
+            "stage": jnp.zeros(2, jnp.int32),
+        }
         return _CountingState(zeros, zeros, jnp.zeros(2), done, info,
                               {"success": (done & self.SUCCEEDS).astype(jnp.float32)})  # fmt: skip
 
@@ -237,3 +245,20 @@ def test_episode_statistics_leave_out_each_envs_first_episode():
     assert float(stats["episode_length_sum"]) == 4 * 2 + 5
     state, carry, stats = update(state, carry, jnp.float32(0))
     assert stats["instance_episodes"].tolist() == [5, 2] and stats["instance_successes"].tolist() == [5, 0]
+
+
+def test_episodes_in_flight_at_a_stage_advance_are_not_counted():
+    """An advance keeps the envs' episodes running; those began with the old stage's start, so the
+    new stage's statistics (the curriculum's window) leave them out, as they do a first episode."""
+    cfg = PPOConfig(num_envs=2, rollout_steps=10, num_minibatches=1, update_epochs=1, hidden_sizes=[4])
+    env = _FixedLengthEnv()
+    update = jax.jit(ppo.make_update(env, cfg, privileged_critic=False))
+    state = ppo.init_train_state(jax.random.PRNGKey(0), 1, 1, 1, cfg)
+    carry = ppo.start_carry(env, jax.random.PRNGKey(1), 0)
+    state, carry, _ = update(state, carry, jnp.float32(0))
+    carry = ppo.set_stage(carry, 1)
+    assert carry.env_state.info["stage"].tolist() == [1, 1]
+    state, carry, stats = update(state, carry, jnp.float32(0))
+    # steps 11-20: env 0 ends at 12 (in flight at the advance: not counted), 14, 16, 18, 20;
+    # env 1 at 15 (not counted) and 20. Without the rule: [5, 2] as in the test above.
+    assert stats["instance_episodes"].tolist() == [4, 1] and stats["instance_successes"].tolist() == [4, 0]

@@ -370,7 +370,8 @@ class RolloutCarry(NamedTuple):
     ``counted``: the env's current episode enters the episode statistics (success, return, length,
     the curriculum's windows). An env's first episode after :func:`start_carry` does not: every env
     began it at the same step, so the first rollouts would see only the episodes that ended early,
-    the successful ones (GPU run 3's resumes logged 41-96 % success for a policy at 1.5-15 %)."""
+    the successful ones (GPU run 3's resumes logged 41-96 % success for a policy at 1.5-15 %).
+    Nor does an episode in flight when :func:`set_stage` moves the curriculum on."""
 
     env_state: Any
     episode_return: jax.Array
@@ -494,7 +495,11 @@ def start_carry(env, rng: jax.Array, stage: int) -> RolloutCarry:
 
 
 def set_stage(carry: RolloutCarry, stage: int) -> RolloutCarry:
-    """Tell the env the curriculum stage: it reads ``info['stage']`` at its next auto-resets."""
+    """Tell the env the curriculum stage (``info['stage']``: its next auto-resets draw from it, its
+    reward switches and success criterion follow it at once). The episodes in flight began with
+    the old stage's start, so, like each env's first episode, they leave the statistics: the new
+    stage's curriculum window and success then hold only its own episodes (run 3's first window
+    after its advance read 74.7 % on the old start's episodes, its stage's own rate was ~1 %)."""
     state = carry.env_state
     info = {**state.info, "stage": jnp.full_like(state.info["stage"], stage)}
-    return carry._replace(env_state=state.replace(info=info))
+    return carry._replace(env_state=state.replace(info=info), counted=jnp.zeros_like(carry.counted))
