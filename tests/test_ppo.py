@@ -231,14 +231,19 @@ class _FixedLengthEnv:
         return self._state(jnp.where(done, 0, t), done)
 
 
-def test_episode_statistics_leave_out_each_envs_first_episode():
-    """All envs start their first episode at once (a fresh or resumed run), so the first rollouts
-    would see only the short (here: the successful) ones end: those first episodes are not counted."""
+def _fixed_length_learner():
+    """(jitted update, train state, carry) of PPO on :class:`_FixedLengthEnv`, 10-step rollouts."""
     cfg = PPOConfig(num_envs=2, rollout_steps=10, num_minibatches=1, update_epochs=1, hidden_sizes=[4])
     env = _FixedLengthEnv()
     update = jax.jit(ppo.make_update(env, cfg, privileged_critic=False))
     state = ppo.init_train_state(jax.random.PRNGKey(0), 1, 1, 1, cfg)
-    carry = ppo.start_carry(env, jax.random.PRNGKey(1), 0)
+    return update, state, ppo.start_carry(env, jax.random.PRNGKey(1), 0)
+
+
+def test_episode_statistics_leave_out_each_envs_first_episode():
+    """All envs start their first episode at once (a fresh or resumed run), so the first rollouts
+    would see only the short (here: the successful) ones end: those first episodes are not counted."""
+    update, state, carry = _fixed_length_learner()
     state, carry, stats = update(state, carry, jnp.float32(0))
     # ended in steps 1-10: env 0 at 2, 4, 6, 8, 10 (the first not counted), env 1 at 5 and 10
     assert stats["instance_episodes"].tolist() == [4, 1] and stats["instance_successes"].tolist() == [4, 0]
@@ -250,11 +255,7 @@ def test_episode_statistics_leave_out_each_envs_first_episode():
 def test_episodes_in_flight_at_a_stage_advance_are_not_counted():
     """An advance keeps the envs' episodes running; those began with the old stage's start, so the
     new stage's statistics (the curriculum's window) leave them out, as they do a first episode."""
-    cfg = PPOConfig(num_envs=2, rollout_steps=10, num_minibatches=1, update_epochs=1, hidden_sizes=[4])
-    env = _FixedLengthEnv()
-    update = jax.jit(ppo.make_update(env, cfg, privileged_critic=False))
-    state = ppo.init_train_state(jax.random.PRNGKey(0), 1, 1, 1, cfg)
-    carry = ppo.start_carry(env, jax.random.PRNGKey(1), 0)
+    update, state, carry = _fixed_length_learner()
     state, carry, _ = update(state, carry, jnp.float32(0))
     carry = ppo.set_stage(carry, 1)
     assert carry.env_state.info["stage"].tolist() == [1, 1]
