@@ -117,3 +117,18 @@ def test_export_names_the_dataset_the_run_recorded_not_todays(tmp_path):
     assert export_policy(run, out, "recorded").meta()["dataset_hash"] == "0123456789abcdef"
     named = export_policy(run, out, "named", dataset=dataset).meta()["dataset_hash"]
     assert named == dataset_hash(dataset) != "0123456789abcdef"
+
+
+def test_export_names_the_baked_dataset_and_eval_says_which_preset_bakes_it(tmp_path):
+    """The smoke PPO trained on the default dataset (``dataset.root``): the export's config names
+    that dataset (its manifest's name), and eval, not finding it, names the preset that bakes it."""
+    dataset, config, run = _run_trained_on(tmp_path, "0123456789abcdef")
+    (dataset / "manifest.json").write_text('{"name": "builtin", "instances": {}}')
+    state = ppo.init_train_state(jax.random.PRNGKey(0), 5, 6, 11, config.ppo)
+    save_checkpoint(run.checkpoints, jax.device_get(state), {"env_steps": 64, "run_id": run.id}, 1)
+    exported = export_policy(run, Registry(tmp_path / "out"), "p")
+    exported_config = exported.config()
+    assert exported_config.dataset.name == "builtin" and exported_config.dataset.root is None
+    assert exported_config.preset == "smoke"
+    with pytest.raises(RunError, match="bake it with `fcg dataset bake --preset paper-constraint`"):
+        check_dataset(exported, exported_config)

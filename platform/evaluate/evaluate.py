@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fcg.config import Config
+from fcg.config import Config, load_config, preset_names
 from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import ConfigError, RunError
 from fcg.evaluate.protocol import run_attempts
@@ -49,9 +49,22 @@ def check_dataset(run: Run, config: Config) -> None:
         state = f"has hash {found}" if found else "is not baked"
         raise RunError(
             f"{root}: {state}, the policy {run.path} was trained on dataset {expected}; bake it with "
-            f"`fcg dataset bake --preset {config.preset}` (same code version), or evaluate on another "
-            "dataset on purpose with --dataset FOLDER"
+            f"{_bake_command(config)} (same code version), or evaluate on another dataset on purpose "
+            "with --dataset FOLDER"
         )
+
+
+def _bake_command(config: Config) -> str:
+    """The command that bakes the dataset ``config`` names: the first preset whose dataset has that
+    name (the run's own preset may be another one's PPO over it)."""
+    name = config.dataset.name
+    for preset in dict.fromkeys([config.preset, *preset_names()]):
+        try:
+            if preset and load_config(preset).dataset.name == name:
+                return f"`fcg dataset bake --preset {preset}`"
+        except ConfigError:
+            continue
+    return f"`fcg dataset bake --name {name}` (the settings the policy's config.yaml records)"
 
 
 def eval_env(config: Config, split: str):

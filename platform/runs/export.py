@@ -5,8 +5,8 @@ config, metrics and eval tables, and one checkpoint in the usual format whose op
 are zeroed and whose file is compressed: the policy (network parameters, observation normaliser)
 is exact, the Adam state is gone. ``fcg eval`` and ``fcg view`` use it as they use any run;
 ``fcg train --resume`` refuses it (a resume would silently restart Adam). The config's
-``dataset.root`` is cleared, so the policy looks for its dataset where ``fcg dataset bake`` puts it
-by default, and ``meta.json`` records the hash of the dataset it was trained on (``fcg eval``
+``dataset.root`` is cleared and its ``dataset.name`` is the baked dataset's own, so the policy looks
+for its dataset where ``fcg dataset bake`` puts it by default, and ``meta.json`` records the hash of the dataset it was trained on (``fcg eval``
 refuses a different one).
 """
 
@@ -50,6 +50,17 @@ def strip_optimiser(source: Path, target: Path) -> dict:
     return meta
 
 
+def _manifest_name(root: Path) -> str | None:
+    """The name the dataset was baked under (its manifest's), where it says one: a run trained on
+    ``dataset.root`` with another preset's config (the smoke PPO on the default dataset) then
+    exports a config that names the dataset it learned on."""
+    try:
+        name = json.loads((root / "manifest.json").read_text()).get("name")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return name if isinstance(name, str) and name else None
+
+
 def export_policy(
     run: Run, registry: Registry, name: str, checkpoint: Path | None = None, dataset: Path | None = None
 ) -> Run:
@@ -75,6 +86,7 @@ def export_policy(
             "(pass --dataset FOLDER: the baked dataset the run trained on)"
         )
     config.dataset.root = None
+    config.dataset.name = _manifest_name(trained_on) or config.dataset.name
     export = registry.create(
         config,
         name=name,

@@ -1,7 +1,7 @@
 preset: smoke
 seed: 0
 dataset:
-  name: smoke
+  name: builtin
   root: null
   categories:
   - drill
