@@ -288,7 +288,7 @@ def test_best_success_prefers_the_pooled_window_over_a_one_episode_line(registry
         w.log(100, {"train/success": 0.0, "curriculum/window_success": 0.01})
         w.log(200, {"train/success": 1.0, "curriculum/window_success": 0.04})
         w.log(300, {"train/success": 0.02, "curriculum/window_success": 0.03})
-    assert _summary(run) == {"steps": 300, "best_success": 0.04, "stage": None}
+    assert _summary(run) == {"steps": 300, "best_success": 0.04, "stage": None, "unchecked": False}
     old = registry.create(config, name="before-the-window-metric")
     with old.metrics_writer(tensorboard=False) as w:
         w.log(100, {"train/success": 0.5})
@@ -307,6 +307,11 @@ def test_best_success_skips_a_window_of_too_few_episodes(registry, config):
         )
         w.log(300, {"curriculum/window_success": 0.03, "curriculum/window_episodes": 400.0})
     assert _summary(run)["best_success"] == 0.05
+    old = registry.create(config, name="few-before-the-count")  # logged without window_episodes
+    with old.metrics_writer(tensorboard=False) as w:
+        w.log(100, {"curriculum/window_success": 1.0, "train/episodes": 1.0})
+        w.log(200, {"curriculum/window_success": 0.05, "train/episodes": float(MIN_WINDOW_EPISODES)})
+    assert _summary(old)["best_success"] == 0.05  # at most 1 episode in the first window
 
 
 def test_best_success_is_the_last_stage_reached(registry, config, tmp_path):
@@ -320,10 +325,22 @@ def test_best_success_is_the_last_stage_reached(registry, config, tmp_path):
         w.log(300, {"curriculum/stage": 1, "curriculum/window_success": 0.02})
         w.log(400, {"curriculum/stage": 1, "curriculum/window_success": 0.015})
     summary = _summary(run)
-    assert summary == {"steps": 400, "best_success": 0.02, "stage": 1}
+    assert summary == {"steps": 400, "best_success": 0.02, "stage": 1, "unchecked": True}
     name = config.curriculum.stages[1].name
     assert _best_cell(run, summary["best_success"], 1) == f"2.0 % ({name})"
     assert _best_cell(run, 0.5, 7) == "50.0 % (stage 7)"  # a stage the config does not have
+    assert _best_cell(run, 0.02, 1, unchecked=True) == f"2.0 % ({name}) *"
+    counted = registry.create(config, name="two-stages-counted")
+    with counted.metrics_writer(tensorboard=False) as w:
+        w.log(
+            100,
+            {"curriculum/stage": 0, "curriculum/window_success": 0.96, "curriculum/window_episodes": 400.0},
+        )
+        w.log(
+            200,
+            {"curriculum/stage": 1, "curriculum/window_success": 0.02, "curriculum/window_episodes": 400.0},
+        )
+    assert _summary(counted)["unchecked"] is False  # logged with its count: nothing to mark
 
 
 def test_step_tick_labels_are_short():
@@ -332,3 +349,12 @@ def test_step_tick_labels_are_short():
     assert [_short_count(v) for v in (0, 500, 20_000, 140_000, 1_500_000, 2e9)] == [
         "0", "500", "20k", "140k", "1.5M", "2G"
     ]  # fmt: skip
+
+
+def test_duration_of_an_export_is_its_sources_training_time():
+    from fcg.runs.cli import _duration
+
+    span = {"start_time": "2026-12-01T10:00:00+00:00", "end_time": "2026-12-01T10:01:05+00:00"}
+    assert _duration(span) == "0:01:05"
+    assert _duration({**span, "exported_from": {"train_wall_time": 1651.8}}) == "0:27:31"
+    assert _duration({"start_time": "2026-12-01T10:00:00+00:00"}) == "-"

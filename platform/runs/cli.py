@@ -20,19 +20,25 @@ RootOption = typer.Option("runs", "--root", envvar="FCG_RUNS", help="runs folder
 
 
 def _duration(meta: dict) -> str:
-    try:
-        start = datetime.fromisoformat(meta["start_time"])
-        end = datetime.fromisoformat(meta["end_time"]) if meta.get("end_time") else None
-    except (KeyError, TypeError, ValueError):
-        return "-"
-    if end is None:
-        return "-"
-    seconds = int((end - start).total_seconds())
+    """Start to end of the run; for an export, its source's training wall-clock (the export itself
+    took no time)."""
+    seconds = (meta.get("exported_from") or {}).get("train_wall_time")
+    if not isinstance(seconds, (int, float)):
+        try:
+            start = datetime.fromisoformat(meta["start_time"])
+            end = datetime.fromisoformat(meta["end_time"]) if meta.get("end_time") else None
+        except (KeyError, TypeError, ValueError):
+            return "-"
+        if end is None:
+            return "-"
+        seconds = (end - start).total_seconds()
+    seconds = int(seconds)
     return f"{seconds // 3600}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
 
 
 # A pooled window of fewer episodes is not a success rate worth calling a run's best (a stage's
-# first window can be 1 of 1). Runs logged before the count was (session 14) are taken as they are.
+# first window can be 1 of 1). For runs logged before the count was (session 14), the episodes
+# logged since the stage began bound it.
 MIN_WINDOW_EPISODES = 50
 
 
@@ -42,35 +48,49 @@ def _summary(run: Run) -> dict:
     ``curriculum/window_success`` (each instance's last ``window_episodes`` episodes, pooled), or of
     ``train/success`` for runs logged before it existed (a log line's own episodes: noisy where few
     ended, e.g. 1 of 1 between two synchronised time-outs). An earlier, easier stage's success says
-    nothing about the task the run trains now, so it is not the run's best."""
+    nothing about the task the run trains now, so it is not the run's best. ``unchecked``: the best
+    is a later stage's window logged without its episode count (before session 14), which may
+    hold the episodes that began in the stage before (they leave the statistics since session 15,
+    docs/training.md "Metrics")."""
     steps, stage, best = None, None, {"curriculum/window_success": None, "train/success": None}
+    unchecked, since_stage = False, 0.0
     for record in run.metrics():
         steps = record.get("step", steps)
         new_stage = record.get("curriculum/stage")
         if isinstance(new_stage, (int, float)) and (stage is None or new_stage > stage):
-            stage, best = int(new_stage), dict.fromkeys(best)
-        if record.get("curriculum/window_episodes", MIN_WINDOW_EPISODES) < MIN_WINDOW_EPISODES:
+            stage, best, unchecked, since_stage = int(new_stage), dict.fromkeys(best), False, 0.0
+        since_stage += record.get("train/episodes", 0.0)
+        # without its count, a window holds at most the episodes logged since its stage began
+        bound = since_stage if "train/episodes" in record else MIN_WINDOW_EPISODES
+        if record.get("curriculum/window_episodes", bound) < MIN_WINDOW_EPISODES:
             record = {k: v for k, v in record.items() if k != "curriculum/window_success"}
         for key, value in best.items():
             new = record.get(key)
-            if isinstance(new, (int, float)) and not math.isnan(new):
-                best[key] = new if value is None else max(value, new)
+            if isinstance(new, (int, float)) and not math.isnan(new) and (value is None or new > value):
+                best[key] = new
+                if key == "curriculum/window_success":
+                    unchecked = bool(stage) and "curriculum/window_episodes" not in record
     pooled, per_line = best.values()
-    return {"steps": steps, "best_success": pooled if pooled is not None else per_line, "stage": stage}
+    return {
+        "steps": steps, "best_success": pooled if pooled is not None else per_line, "stage": stage,
+        "unchecked": unchecked and pooled is not None,
+    }  # fmt: skip
 
 
-def _best_cell(run: Run, best: float | None, stage: int | None) -> str:
+def _best_cell(run: Run, best: float | None, stage: int | None, unchecked: bool = False) -> str:
     """'12.3 % (full)': the best success and the name of the stage it was reached in (its index,
-    as ``fcg train`` prints it, where the run's config cannot be read)."""
+    as ``fcg train`` prints it, where the run's config cannot be read); ' *' marks an unchecked
+    window (:func:`_summary`)."""
     if best is None:
         return "-"
+    mark = " *" if unchecked else ""
     if stage is None:
-        return f"{100 * best:.1f} %"
+        return f"{100 * best:.1f} %{mark}"
     try:
         label = run.config().curriculum.stages[stage].name
     except (RunError, ConfigError, IndexError):
         label = f"stage {stage}"
-    return f"{100 * best:.1f} % ({label})"
+    return f"{100 * best:.1f} % ({label}){mark}"
 
 
 @app.command("ls")
@@ -80,6 +100,7 @@ def ls(root: str = RootOption, group: str = typer.Option(None, help="only runs o
     table = Table(title=f"runs in {registry.root}")
     for col in ("id", "name", "group", "tags", "status", "steps", "best success", "duration"):
         table.add_column(col, overflow="fold")
+    marked = False
     for run in registry.list():
         try:
             meta = run.meta()
@@ -89,6 +110,7 @@ def ls(root: str = RootOption, group: str = typer.Option(None, help="only runs o
         if group and meta.get("group") != group:
             continue
         summary = _summary(run)
+        marked = marked or summary["unchecked"]
         status = meta.get("status", "?")
         if is_stale(meta):
             status = "stale (process gone)"
@@ -96,8 +118,13 @@ def ls(root: str = RootOption, group: str = typer.Option(None, help="only runs o
         table.add_row(
             run.id, str(meta.get("name")), str(meta.get("group") or ""), ",".join(meta.get("tags", [])),
             status, "-" if summary["steps"] is None else f"{summary['steps']:,}",
-            _best_cell(run, best, summary["stage"]), _duration(meta),
+            _best_cell(run, best, summary["stage"], summary["unchecked"]), _duration(meta),
         )  # fmt: skip
+    if marked:
+        table.caption = (
+            "* a window logged without its episode count (before session 14): after a curriculum advance "
+            "it may hold the previous stage's episodes (docs/training.md, Metrics)"
+        )
     console.print(table)
 
 
