@@ -6,8 +6,8 @@ are zeroed and whose file is compressed: the policy (network parameters, observa
 is exact, the Adam state is gone. ``fcg eval`` and ``fcg view`` use it as they use any run;
 ``fcg train --resume`` refuses it (a resume would silently restart Adam). The config's
 ``dataset.root`` is cleared and its ``dataset.name`` is the baked dataset's own, so the policy looks
-for its dataset where ``fcg dataset bake`` puts it by default, and ``meta.json`` records the hash of the dataset it was trained on (``fcg eval``
-refuses a different one).
+for its dataset where ``fcg dataset bake`` puts it by default, and ``meta.json`` records the hash
+of the dataset it was trained on (``fcg eval`` refuses a different one).
 """
 
 from __future__ import annotations
