@@ -8,6 +8,7 @@ import pytest
 
 from fcg.cli import main
 from fcg.config import load_config
+from fcg.dataset_tools.manifest import FORMAT
 from fcg.dataset_tools.paths import dataset_hash
 from fcg.errors import RunError
 from fcg.evaluate.evaluate import check_dataset, deterministic_policy, eval_env, load_policy_state
@@ -123,7 +124,7 @@ def test_export_names_the_baked_dataset_and_eval_says_which_preset_bakes_it(tmp_
     """The smoke PPO trained on the default dataset (``dataset.root``): the export's config names
     that dataset (its manifest's name), and eval, not finding it, names the preset that bakes it."""
     dataset, config, run = _run_trained_on(tmp_path, "0123456789abcdef")
-    (dataset / "manifest.json").write_text('{"name": "builtin", "instances": {}}')
+    (dataset / "manifest.json").write_text(json.dumps({"format": FORMAT, "name": "builtin", "instances": {}}))
     state = ppo.init_train_state(jax.random.PRNGKey(0), 5, 6, 11, config.ppo)
     save_checkpoint(run.checkpoints, jax.device_get(state), {"env_steps": 64, "run_id": run.id}, 1)
     exported = export_policy(run, Registry(tmp_path / "out"), "p")

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from fcg.dataset_tools.manifest import load_manifest
 from fcg.dataset_tools.paths import dataset_hash, dataset_root
-from fcg.errors import RunError
+from fcg.errors import DatasetError, RunError
 from fcg.runs.registry import Registry, Run, now_iso
 from fcg.train.checkpoint import CheckpointError, list_checkpoints
 from fcg.utils.atomic import atomic_open
@@ -55,8 +56,8 @@ def _manifest_name(root: Path) -> str | None:
     ``dataset.root`` with another preset's config (the smoke PPO on the default dataset) then
     exports a config that names the dataset it learned on."""
     try:
-        name = json.loads((root / "manifest.json").read_text()).get("name")
-    except (OSError, ValueError, AttributeError):
+        name = load_manifest(root).get("name")
+    except (OSError, DatasetError):
         return None
     return name if isinstance(name, str) and name else None
 
@@ -108,7 +109,9 @@ def export_policy(
     for item in run.eval_dir.glob("*"):
         if item.is_file():
             shutil.copy2(item, export.eval_dir / item.name)
-    for item in run.rollouts.glob("eval*.mcap"):  # the eval tables' recorded attempts (results.json names them)
+    for item in run.rollouts.glob(
+        "eval*.mcap"
+    ):  # the eval tables' recorded attempts (results.json names them)
         shutil.copy2(item, export.rollouts / item.name)
     export.update_meta(
         status="finished", end_time=now_iso(), env_steps=meta.get("env_steps"),
