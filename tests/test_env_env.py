@@ -310,3 +310,18 @@ def test_upright_placement_is_full_with_the_object_standing():
     arm = np.asarray(s.data.qpos[:, env.arm_qpos])
     assert len(np.unique(arm.round(4), axis=0)) > 100  # the random arm bank, not the nominal arm
     assert np.allclose(np.asarray(s.data.qpos[:, env.hand_qpos]), np.asarray(env.hand_ctrl_range[:, 0]))
+
+
+def test_the_sdf_bank_enters_a_jitted_function_as_an_argument():
+    """``with_shared`` reads the SDF bank it is given (a moved grid moves the observed distances by
+    as much), and a program taking it as an argument does not embed it, as closing over it does."""
+    env = Env(load_config("smoke"), _instances(), 2, scene_fn=build_scene)
+    key = jax.random.PRNGKey(3)
+    shared = env.shared_arrays()
+    reset = jax.jit(lambda shared: env.with_shared(shared).reset(key))
+    closed_over = len(jax.jit(lambda: env.reset(key)).lower().as_text())
+    assert closed_over - len(reset.lower(shared).as_text()) > shared["sdf"].grid.nbytes
+    moved = {"sdf": shared["sdf"]._replace(grid=shared["sdf"].grid + 0.01)}
+    sdf_columns = slice(32, 42)  # after h (19), object pose (7) and bounding box (6)
+    delta = reset(moved).obs[:, sdf_columns] - reset(shared).obs[:, sdf_columns]
+    np.testing.assert_allclose(np.asarray(delta), 0.01, atol=1e-5)

@@ -32,19 +32,21 @@ def bench_env(env, steps: int, seed: int = 0, breakdown: bool = False) -> dict:
     (:func:`time_step_parts`) on the state the timed steps reached. Returns the figures as a dict."""
     import jax
 
-    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    shared = env.shared_arrays()  # arguments, as the trainer passes them (Env.shared_arrays)
+    reset = jax.jit(lambda key, shared: env.with_shared(shared).reset(key))
+    step = jax.jit(lambda state, action, shared: env.with_shared(shared).step(state, action))
     t0 = time.perf_counter()
-    state = jax.block_until_ready(reset(jax.random.PRNGKey(seed)))
+    state = jax.block_until_ready(reset(jax.random.PRNGKey(seed), shared))
     t_reset = time.perf_counter() - t0
     key = jax.random.PRNGKey(seed + 1)
     actions = jax.random.uniform(key, (steps + 1, env.num_envs, env.action_size), minval=-1.0, maxval=1.0)
     t0 = time.perf_counter()
-    state = jax.block_until_ready(step(state, actions[0]))
+    state = jax.block_until_ready(step(state, actions[0], shared))
     t_compile = time.perf_counter() - t0
     nan_resets = state.metrics["nan_reset"].sum()
     t0 = time.perf_counter()
     for i in range(steps):
-        state = step(state, actions[i + 1])
+        state = step(state, actions[i + 1], shared)
         nan_resets = nan_resets + state.metrics["nan_reset"].sum()
     jax.block_until_ready(state)
     elapsed = time.perf_counter() - t0
@@ -101,7 +103,8 @@ def time_step_parts(env, state, action, repeats: int) -> tuple[dict[str, float],
         "solve": mjx.solve,
     }
     solver_input = jax.jit(jax.vmap(before_solve))(models, state.data)
-    parts = {"step": (jax.jit(env.step), (state, action))}
+    step = lambda state, action, shared: env.with_shared(shared).step(state, action)  # noqa: E731 (as bench_env's)
+    parts = {"step": (jax.jit(step), (state, action, env.shared_arrays()))}
     for name, fn in per_env.items():
         data = solver_input if name == "solve" else state.data
         parts[name] = (jax.jit(jax.vmap(fn)), (models, data))

@@ -9,6 +9,7 @@ mass, rotation, placement and hand pose: never a cached first state.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -890,6 +891,21 @@ class Env:
         spec = scene_fn(self.instances[instance].hulls, self.cfg.robot)
         _apply_physics_options(spec, self.cfg)
         return spec.compile()
+
+    # ---------------------------------------------------------------- the jitted update's arguments
+
+    def shared_arrays(self) -> dict:
+        """The large read-only arrays every env reads, for a jitted update to take as an argument
+        (:meth:`with_shared` reads them back): closed over, XLA embeds them in the program, and the
+        default dataset's SDF bank (25 MB) then sat in every compiled update and exported trace,
+        too large for a GPU call to carry its cache (docs/performance.md, "The warm start")."""
+        return {"sdf": self.sdf}
+
+    def with_shared(self, shared: dict) -> Env:
+        """This env reading ``shared`` (tracers inside ``jit``) instead of its own arrays."""
+        env = copy.copy(self)
+        env.sdf = shared["sdf"]
+        return env
 
     # ---------------------------------------------------------------- curriculum helpers
 

@@ -67,9 +67,10 @@ def make_batch_runner(
 
     slots = jnp.asarray(record, jnp.int32)
 
-    def run(rng):
+    def run(rng, shared):
+        bound = env.with_shared(shared)  # the SDF bank an argument, not a constant (Env.shared_arrays)
         k_reset, k_act = jax.random.split(rng)
-        state = env.reset(k_reset, stage)
+        state = bound.reset(k_reset, stage)
         n = state.reward.shape[0]
         instance = state.info["instance_id"]
         start = state.info.get("init_side", jnp.full(n, -1, jnp.int32))
@@ -78,8 +79,8 @@ def make_batch_runner(
         def body(carry, key):
             state, finished, success, pregrasp, used = carry
             action = act(state.obs, key)
-            frame = env.trace_frame(state, slots) if record else None
-            state = env.step(state, action)
+            frame = bound.trace_frame(state, slots) if record else None
+            state = bound.step(state, action)
             ends_now = state.done & ~finished
             success = jnp.where(ends_now, state.metrics["success"] > 0.5, success)
             reached = state.metrics.get("pregrasp", state.metrics["success"]) > 0.5
@@ -98,7 +99,8 @@ def make_batch_runner(
         )
         return instance, success & finished, pregrasp, used, start, trace
 
-    return jax.jit(run)
+    jitted, shared = jax.jit(run), env.shared_arrays()
+    return lambda rng: jitted(rng, shared)
 
 
 def run_attempts(

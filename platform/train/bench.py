@@ -78,12 +78,13 @@ def measure_devices(preset: str, sets: list[str], devices: int, per_device_envs:
     state = placement.init_state(env, cfg, k_init)
     carry = placement.start_carry(env, k_env, 0)
     update = placement.jit_update(env, cfg, config.env.privileged_critic)
+    shared = placement.put_state(env.shared_arrays())
     start = time.perf_counter()
-    state, carry, _ = jax.block_until_ready(update(state, carry, jnp.float32(0)))
+    state, carry, _ = jax.block_until_ready(update(state, carry, jnp.float32(0), shared))
     first = time.perf_counter() - start
     start = time.perf_counter()
     for _ in range(updates):
-        state, carry, _ = update(state, carry, jnp.float32(0))
+        state, carry, _ = update(state, carry, jnp.float32(0), shared)
     jax.block_until_ready((state, carry))
     seconds = (time.perf_counter() - start) / updates
     steps = cfg.num_envs * cfg.rollout_steps

@@ -123,32 +123,41 @@ class Placement:
         return jax.jit(init, out_shardings=self.state_sharding)(key)
 
     def put_state(self, state):
-        """A host (checkpoint) state on the device(s), replicated over a mesh."""
+        """A host (checkpoint) state or the env's shared arrays on the device(s), replicated over a mesh."""
         if self.sharded:
             return jax.device_put(state, self.state_sharding)
         return jax.tree.map(jax.numpy.asarray, state)
 
     def start_carry(self, env, key: jax.Array, stage: int):
-        start = lambda k: ppo.start_carry(env, k, stage)  # noqa: E731
+        """The first episodes' carry (the env's shared arrays an argument, as in :meth:`jit_update`)."""
+        start = lambda k, shared: ppo.start_carry(env.with_shared(shared), k, stage)  # noqa: E731
+        shared = env.shared_arrays()
         if not self.sharded:
-            return jax.jit(start)(key)
-        self.carry_sharding = env_batch_shardings(jax.eval_shape(start, key), self.mesh, self.num_envs)
-        return jax.jit(start, out_shardings=self.carry_sharding)(key)
+            return jax.jit(start)(key, shared)
+        self.carry_sharding = env_batch_shardings(
+            jax.eval_shape(start, key, shared), self.mesh, self.num_envs
+        )
+        return jax.jit(start, out_shardings=self.carry_sharding)(key, shared)
 
     def put_carry(self, carry):
         """Back to the carry's shardings after a host-side edit (``ppo.set_stage``)."""
         return jax.device_put(carry, self.carry_sharding) if self.sharded else carry
 
     def jit_update(self, env, cfg, privileged_critic: bool):
-        """The jitted ``ppo.make_update``; call :meth:`start_carry` first."""
+        """The jitted ``update(state, carry, progress, shared)`` of ``ppo.make_update``, ``shared``
+        being ``env.shared_arrays()`` (an argument, so that the program does not embed them); call
+        :meth:`start_carry` first."""
+        layout = BatchLayout(self.mesh) if self.sharded else None
+
+        def update(state, carry, progress, shared):
+            return ppo.make_update(env.with_shared(shared), cfg, privileged_critic, layout)(
+                state, carry, progress
+            )
+
         if not self.sharded:
-            return jax.jit(ppo.make_update(env, cfg, privileged_critic))
+            return jax.jit(update)
         state, carry = self.state_sharding, self.carry_sharding
-        return jax.jit(
-            ppo.make_update(env, cfg, privileged_critic, BatchLayout(self.mesh)),
-            in_shardings=(state, carry, state),
-            out_shardings=(state, carry, state),
-        )
+        return jax.jit(update, in_shardings=(state, carry, state, state), out_shardings=(state, carry, state))
 
 
 def collective_counts(hlo_text: str) -> dict[str, int]:

@@ -135,6 +135,13 @@ class ToyReachEnv:
 
     # ------------------------------------------------------------------ interface
 
+    def shared_arrays(self) -> dict:
+        """None: its arrays are small (the MJX env's ``shared_arrays`` says why this exists)."""
+        return {}
+
+    def with_shared(self, shared: dict) -> ToyReachEnv:
+        return self
+
     def reset(self, rng: jax.Array, stage: int | jax.Array = 0) -> State:
         stage = jnp.broadcast_to(jnp.asarray(stage, jnp.int32), (self.num_envs,))
         k_start, k_obs, k_next = jax.random.split(rng, 3)

@@ -25,7 +25,7 @@ from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import ConfigError, FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
-from fcg.train import ppo
+from fcg.train import exported, ppo
 from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
 from fcg.train.devices import Placement, check_batch_divides, local_mesh
@@ -224,7 +224,7 @@ def train(
         if devices is not None:
             raise
         raise ConfigError(f"{exc} (all local devices by default: choose a count with --devices)") from None
-    enable_compilation_cache(run.path.parent)
+    xla_cache = enable_compilation_cache(run.path.parent)
     env = make_env(config, "train")
     data_root = dataset_root(config.dataset)
     data_hash = dataset_hash(data_root) if config.env.kind == "mjx" else None
@@ -266,6 +266,7 @@ def train(
         )
     carry = placement.start_carry(env, k_env, scheduler.stage)
     update_fn = placement.jit_update(env, cfg, config.env.privileged_critic)
+    shared = placement.put_state(env.shared_arrays())
 
     def save(reason: str) -> Path:
         meta = {
@@ -275,7 +276,12 @@ def train(
         }  # fmt: skip
         return save_checkpoint(run.checkpoints, jax.device_get(state), meta, config.logging.keep_checkpoints)
 
-    t_start = time.monotonic()
+    t_start = time.monotonic()  # the time limit and wall time count the trace and compile
+    if not placement.sharded:  # a later process loads the traced update (exported.py)
+        key = exported.update_key(config, data_hash, (state, carry, shared))
+        update_fn = exported.warm_update(
+            update_fn, (state, carry, shared), xla_cache / "exported", key, console.print
+        )
     last_checkpoint_time = t_start
     window = _Window(env.num_instances)
     last_metrics: dict[str, float] = {}
@@ -289,7 +295,7 @@ def train(
         task = progress.add_task("train", total=total_updates, completed=update, info="compiling...")
         try:
             while update < total_updates:
-                state, carry, stats = update_fn(state, carry, jnp.float32(update / total_updates))
+                state, carry, stats = update_fn(state, carry, jnp.float32(update / total_updates), shared)
                 stats = jax.device_get(stats)
                 update += 1
                 updates_this_process += 1
