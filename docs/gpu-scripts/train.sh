@@ -1,6 +1,6 @@
 # GPU call: train (or resume) one run for MINUTES, then evaluate it if EVAL=1 (EVAL_ARGS, EVAL_TIMEOUT
 # seconds, default 240; docs/results.md).
-# Usage on the device, from the repo root, carry [".whl", ".data", ".gpu-runs"]:
+# Usage on the device, from the repo root, carry [".whl", ".data/paper", ".gpu-runs"] (and ".whl-eval" with EVAL=1):
 #   bash docs/gpu-scripts/train.sh PRESET NAME MINUTES [--set k=v ...]   (MINUTES 0: evaluate only)
 # The run folder travels as one archive, .gpu-runs/<NAME>.tgz (the device returns at most 8 files
 # and no deeply nested folders, so a plain run folder would come back without its checkpoints):
@@ -9,6 +9,9 @@
 # (packed when at most CACHE_MAX_MB, default 16). metrics.jsonl, meta.json and eval/results.* also come back loose.
 . docs/gpu-scripts/device-env.sh
 PRESET=$1 NAME=$2 MINUTES=$3; shift 3
+if [ "${EVAL:-0}" = 1 ] && ! ls $R/.whl-eval/*.whl >/dev/null 2>&1; then
+  echo "EVAL=1: carry .whl-eval too (fcg eval records its rollouts to MCAP)"; exit 2
+fi
 rm -rf /tmp/runs; mkdir -p /tmp/runs /tmp/fcgh
 [ -f $R/.gpu-runs/$NAME.tgz ] && tar -xzf $R/.gpu-runs/$NAME.tgz -C /tmp/runs
 # the persistent XLA cache of an earlier call (same code, config and GPU kind: a resume loads its

@@ -1,4 +1,4 @@
-preset: smoke
+preset: paper-constraint
 seed: 0
 dataset:
   name: builtin
@@ -7,8 +7,8 @@ dataset:
   - drill
   - spray_bottle
   - mug
-  instances_per_category: 3
-  train_per_category: 2
+  instances_per_category: 13
+  train_per_category: 10
   seed: 0
   workers: 0
   mjx_seeds: 3
@@ -29,7 +29,7 @@ dataset:
     hulls_per_object: 4
     vertices_per_hull: 16
   sdf:
-    resolution: 32
+    resolution: 64
     padding: 0.03
 robot:
   base_pos:
@@ -58,7 +58,7 @@ env:
   split: train
   control_dt: 0.03333333333333333
   substeps: 4
-  episode_steps: 100
+  episode_steps: 200
   solver_iterations: 5
   ls_iterations: 8
   max_geom_pairs: 12
@@ -141,13 +141,13 @@ curriculum:
     disabled_terms: []
     advance_success: 1.0
     min_episodes_per_instance: 20
-  window_episodes: 50
+  window_episodes: 200
 ppo:
-  num_envs: 64
-  rollout_steps: 8
-  total_env_steps: 2000000
-  num_minibatches: 4
-  update_epochs: 8
+  num_envs: 4096
+  rollout_steps: 16
+  total_env_steps: 2000000000
+  num_minibatches: 8
+  update_epochs: 4
   learning_rate: 0.0003
   lr_schedule: adaptive
   kl_target: 0.016
@@ -161,28 +161,18 @@ ppo:
   max_grad_norm: 1.0
   reward_scale: 0.01
   hidden_sizes:
+  - 512
+  - 256
   - 128
-  - 64
   critic_hidden_sizes: null
   activation: elu
-  init_log_std:
-  - -2.0
-  - -2.0
-  - -2.0
-  - -2.0
-  - -2.0
-  - -2.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  actor_output_scale: 0.01
+  init_log_std: 0.0
+  actor_output_scale: 1.0
   normalize_observations: true
   clip_observations: 5.0
   normalize_values: true
 eval:
-  attempts: 4
+  attempts: 100
   episode_steps: 300
   split: all
   close_steps: 30
@@ -190,11 +180,11 @@ eval:
   lift_height: 0.15
   lift_fraction: 0.5
   index_tolerance: 0.02
-  record_rollouts: 1
-  num_envs: 32
+  record_rollouts: 3
+  num_envs: 1024
 logging:
   runs_root: runs
-  log_every_updates: 5
-  checkpoint_every_min: 1.0
-  keep_checkpoints: 3
+  log_every_updates: 10
+  checkpoint_every_min: 2.0
+  keep_checkpoints: 1
   tensorboard: true
