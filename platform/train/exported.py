@@ -51,7 +51,9 @@ def update_key(config, data_hash: str | None, example: tuple) -> str:
         "leaves": [[jax.tree_util.keystr(path), list(x.shape), str(x.dtype)] for path, x in leaves],
         "versions": [jax.__version__, jaxlib.__version__, mujoco.__version__],
         "backend": [jax.default_backend(), jax.devices()[0].device_kind],
-        "flags": [str(getattr(jax.config, f, None)) for f in ("jax_enable_x64", "jax_threefry_partitionable")],
+        "flags": [
+            str(getattr(jax.config, f, None)) for f in ("jax_enable_x64", "jax_threefry_partitionable")
+        ],
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()[:24]
 
