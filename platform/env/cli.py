@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
 import platform as stdlib_platform
 import time
@@ -26,6 +27,12 @@ def load_scene_fn(spec: str):
         raise FcgError(f"--scene {spec}: cannot load the scene builder ({exc})") from None
 
 
+def _shared_step(state, action, shared, env):
+    """The env step with the env's shared arrays an argument, as the trainer compiles it
+    (``Env.shared_arrays``): what the benches jit and time."""
+    return env.with_shared(shared).step(state, action)
+
+
 def bench_env(env, steps: int, seed: int = 0, breakdown: bool = False) -> dict:
     """Time the jitted reset and step (compile = first call) and ``steps`` further steps with
     random actions in [-1, 1]; with ``breakdown`` also the parts of the step
@@ -34,7 +41,7 @@ def bench_env(env, steps: int, seed: int = 0, breakdown: bool = False) -> dict:
 
     shared = env.shared_arrays()  # arguments, as the trainer passes them (Env.shared_arrays)
     reset = jax.jit(lambda key, shared: env.with_shared(shared).reset(key))
-    step = jax.jit(lambda state, action, shared: env.with_shared(shared).step(state, action))
+    step = jax.jit(functools.partial(_shared_step, env=env))
     t0 = time.perf_counter()
     state = jax.block_until_ready(reset(jax.random.PRNGKey(seed), shared))
     t_reset = time.perf_counter() - t0
@@ -103,8 +110,9 @@ def time_step_parts(env, state, action, repeats: int) -> tuple[dict[str, float],
         "solve": mjx.solve,
     }
     solver_input = jax.jit(jax.vmap(before_solve))(models, state.data)
-    step = lambda state, action, shared: env.with_shared(shared).step(state, action)  # noqa: E731 (as bench_env's)
-    parts = {"step": (jax.jit(step), (state, action, env.shared_arrays()))}
+    parts = {
+        "step": (jax.jit(functools.partial(_shared_step, env=env)), (state, action, env.shared_arrays()))
+    }
     for name, fn in per_env.items():
         data = solver_input if name == "solve" else state.data
         parts[name] = (jax.jit(jax.vmap(fn)), (models, data))

@@ -109,9 +109,8 @@ def export_policy(
     for item in run.eval_dir.glob("*"):
         if item.is_file():
             shutil.copy2(item, export.eval_dir / item.name)
-    for item in run.rollouts.glob(
-        "eval*.mcap"
-    ):  # the eval tables' recorded attempts (results.json names them)
+    # the eval tables' recorded attempts (results.json names them)
+    for item in run.rollouts.glob("eval*.mcap"):
         shutil.copy2(item, export.rollouts / item.name)
     export.update_meta(
         status="finished", end_time=now_iso(), env_steps=meta.get("env_steps"),

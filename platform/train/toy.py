@@ -136,7 +136,7 @@ class ToyReachEnv:
     # ------------------------------------------------------------------ interface
 
     def shared_arrays(self) -> dict:
-        """None: its arrays are small (the MJX env's ``shared_arrays`` says why this exists)."""
+        """Nothing: its arrays are small (the MJX env's ``shared_arrays`` says why this exists)."""
         return {}
 
     def with_shared(self, shared: dict) -> ToyReachEnv:
