@@ -267,6 +267,13 @@ class StageConfig(Section):
         "yaw and arm pose with the object standing (not the paper's: a step between near and full)"
     )
     lift_required: bool = False
+    max_tilt: float | None = Field(
+        None,
+        gt=0,
+        le=3.1416,
+        description="rad: a success also needs the object's z axis within this of the vertical "
+        "(None: any). Not the paper's: its reach stage, lift-free, was met on knocked-over objects",
+    )
     disabled_terms: list[str] = Field(default_factory=list)
     advance_success: float = Field(0.5, ge=0, le=1, description="every instance must reach this")
     min_episodes_per_instance: int = Field(20, ge=1, description="statistics needed before advancing")

@@ -63,6 +63,22 @@ def test_quat_distance_matches_scipy_magnitude():
     assert np.allclose(got, ref, atol=1e-3)
 
 
+def test_tilt_matches_the_rotated_z_axis_and_ignores_yaw():
+    """tilt = angle(R e_z, e_z), float64 reference via scipy; a pure yaw is 0, lying on a side pi/2,
+    upside down pi, and a 1e-4 rad lean keeps its float32 precision."""
+    qs = _rand_quats(16)
+    want = np.arccos(np.clip(Rotation.from_quat(np.roll(qs, -1, axis=1)).apply([0.0, 0.0, 1.0])[:, 2], -1, 1))
+    np.testing.assert_allclose(np.asarray(m.tilt(jnp.asarray(qs, jnp.float32))), want, atol=2e-6)
+    yaw = m.yaw_quat(jnp.asarray(1.3))
+    side = m.axis_angle_to_quat(jnp.array([np.pi / 2, 0.0, 0.0]))
+    flip = m.axis_angle_to_quat(jnp.array([0.0, np.pi, 0.0]))
+    lean = m.axis_angle_to_quat(jnp.array([0.0, 1e-4, 0.0]))
+    assert float(m.tilt(yaw)) == pytest.approx(0.0, abs=1e-6)
+    assert float(m.tilt(m.quat_mul(yaw, side))) == pytest.approx(np.pi / 2, abs=1e-6)
+    assert float(m.tilt(flip)) == pytest.approx(np.pi, abs=1e-6)
+    assert float(m.tilt(m.quat_mul(yaw, lean))) == pytest.approx(1e-4, rel=1e-3)
+
+
 def test_pose_in_frame_roundtrip_and_reference():
     fq, q = _rand_quats(2)
     fp, p = RNG.normal(size=3), RNG.normal(size=3)

@@ -278,6 +278,31 @@ def test_scripted_approach_reaches_constraint_target_of_the_reach_stage(constrai
     assert success, f"{category}: no r_T at the reach stage (ended at step {ended})"
 
 
+def test_reach_stage_success_needs_the_object_standing(constraint):
+    """The preset's reach stage counts the r_T condition as a success only on an object within
+    its max_tilt of upright (GPU run 4 met it on knocked-over drills); the lift stage has no such
+    rule, it needs the lift. Eager ``_rewards`` on hand-set quantities: the constraint met
+    (D_ip 2 mm, D_hr 0.05 rad) at several tilts and clearances."""
+    env, _, _ = constraint
+    names = [s.name for s in env.cfg.curriculum.stages]
+    reach, lift = names.index("reach"), names.index("lift")
+    max_tilt = env.cfg.curriculum.stages[reach].max_tilt
+    assert max_tilt is not None and env.cfg.curriculum.stages[lift].max_tilt is None
+
+    def success(stage, tilt, clearance=0.0):
+        f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+        q = {"dpos": f(0.002), "dhr": f(0.05), "dhj": f(0.0), "dor": f(0.0), "hold_sdf": f(np.full(6, 0.05)),
+             "clearance": f(clearance), "jac_det": f(0.04), "tilt": f(tilt)}  # fmt: skip
+        prev = {k: q[k] for k in ("dpos", "dhr", "dhj", "dor", "hold_sdf")}
+        _, contributions, reached = env._rewards(prev, q, {"stage": jnp.asarray(stage)})
+        assert bool(reached) == (float(contributions["r_T"]) > 0)  # the reward pays what counts
+        return bool(reached)
+
+    assert success(reach, 0.0) and success(reach, 0.9 * max_tilt)
+    assert not success(reach, 1.1 * max_tilt) and not success(reach, np.pi / 2)
+    assert not success(lift, 0.0) and success(lift, np.pi / 2, clearance=0.2)
+
+
 def test_constraint_lift_stage_needs_the_lift(constraint):
     """The same approach without lifting ends no lift-stage episode: r_T's lifting term is what
     the stages switch."""

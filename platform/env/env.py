@@ -41,6 +41,7 @@ from fcg.env.math import (
     quat_rotate,
     quat_to_mat,
     quat_to_rotvec,
+    tilt,
     yaw_quat,
 )
 from fcg.env.scripted import closing_fingers, grasp_held, lift_goal, pose_action
@@ -301,6 +302,7 @@ class Env:
         self.stage_enabled = jnp.asarray(mask, jnp.float32)  # [S, T]
         self.stage_placement = jnp.asarray([PLACEMENTS.index(s.placement) for s in stages], jnp.int32)
         self.stage_lift = jnp.asarray([s.lift_required for s in stages])
+        self.stage_max_tilt = jnp.asarray([math.inf if s.max_tilt is None else s.max_tilt for s in stages])
         self.num_stages = len(stages)
         self.initial_stage = 0 if cfg.curriculum.enabled else self.num_stages - 1
 
@@ -480,6 +482,7 @@ class Env:
             "dhr": dhr,
             "dhj": dhj,
             "dor": quat_distance(obj_quat, nominal),
+            "tilt": tilt(obj_quat),
             "clearance": clearance,
             "jac_det": jac_det,
         }
@@ -527,6 +530,8 @@ class Env:
                 q["dpos"], q["dhr"], q["clearance"], self.stage_lift[stage],
                 r.threshold_position, r.threshold_rotation, r.lift_offset,
             )  # fmt: skip
+        # the stage's upright rule (StageConfig.max_tilt): r_T on a knocked-over object is no success
+        success = success * (q["tilt"] <= self.stage_max_tilt[stage])
         terms["r_reach"] = R.r_reach(prev["hold_sdf"], q["hold_sdf"], r.v_hand_linear * dt)
         terms["r_hold"] = R.r_hold(q["hold_sdf"], r.hold_rho, self.hold_d_max)
         terms["r_orient"] = R.r_orient(prev["dor"], q["dor"])
@@ -665,7 +670,7 @@ class Env:
         names = ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda", "lift_clearance")
         names += ("pregrasp",) if self.mode == "eval" else ()
         names += ("index_error",) if self._runs_grasp_test() else ()
-        for name in names + ("dist/pos", "dist/rot", "dist/joints"):
+        for name in names + ("dist/pos", "dist/rot", "dist/joints", "dist/tilt"):
             metrics[name] = zeros
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
 
@@ -762,7 +767,12 @@ class Env:
             nan_reset=bad.astype(jnp.float32),
             episode_done=done.astype(jnp.float32),
             **{"lambda": safe(R.lam(q["dpos"], q["dhr"], self.cfg.robot.hand_length, r.hr_prox))},
-            **{"dist/pos": safe(q["dpos"]), "dist/rot": safe(q["dhr"]), "dist/joints": safe(q["dhj"])},
+            **{
+                "dist/pos": safe(q["dpos"]),
+                "dist/rot": safe(q["dhr"]),
+                "dist/joints": safe(q["dhj"]),
+                "dist/tilt": safe(q["tilt"]),
+            },
             lift_clearance=safe(q["clearance"]),
             **{k: jnp.where(bad, 0.0, v.astype(jnp.float32)) for k, v in outcome_metrics.items()},
         )

@@ -34,6 +34,16 @@ def quat_distance(q: jnp.ndarray, q2: jnp.ndarray) -> jnp.ndarray:
     return 2.0 * jnp.arctan2(jnp.linalg.norm(rel[..., 1:], axis=-1), jnp.abs(rel[..., 0]))
 
 
+def tilt(q: jnp.ndarray) -> jnp.ndarray:
+    """The angle between the body's z axis (rotated by ``q``) and the world's z axis, in [0, pi]:
+    0 for an object standing in its nominal upright pose, pi/2 for one lying on its side. The z
+    component of the rotated axis is 1 - 2 (x^2 + y^2); atan2 of its horizontal length keeps
+    float32 precision near 0 as :func:`quat_distance` does."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    horizontal = 2.0 * jnp.hypot(x * z + w * y, y * z - w * x)
+    return jnp.arctan2(horizontal, 1.0 - 2.0 * (x * x + y * y))
+
+
 def axis_angle_to_quat(rotvec: jnp.ndarray) -> jnp.ndarray:
     """Rotation vector (axis * angle, radians) -> unit quaternion; exact near zero."""
     sq = jnp.sum(rotvec**2, axis=-1, keepdims=True)
