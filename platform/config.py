@@ -274,9 +274,20 @@ class StageConfig(Section):
         description="rad: a success also needs the object's z axis within this of the vertical "
         "(None: any). Not the paper's: its reach stage, lift-free, was met on knocked-over objects",
     )
+    end_when_tipped: bool = Field(
+        False,
+        description="end an episode as a failure (like a fall) once the object tilts past max_tilt, "
+        "instead of letting it run on to the step limit with no success possible",
+    )
     disabled_terms: list[str] = Field(default_factory=list)
     advance_success: float = Field(0.5, ge=0, le=1, description="every instance must reach this")
     min_episodes_per_instance: int = Field(20, ge=1, description="statistics needed before advancing")
+
+    @model_validator(mode="after")
+    def _tipping_needs_a_bound(self) -> StageConfig:
+        if self.end_when_tipped and self.max_tilt is None:
+            raise ValueError(f"stage {self.name!r}: end_when_tipped needs max_tilt (the tilt that ends it)")
+        return self
 
 
 class CurriculumConfig(Section):
@@ -490,9 +501,13 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 
 def _set_dotted(data: dict[str, Any], path: list[str], value: Any, model: type[BaseModel]) -> None:
-    """Set ``data[path] = value``, checking each key against the model's fields on the way."""
+    """Set ``data[path] = value``, checking each key against the model's fields on the way. A list
+    of sections takes an index (``curriculum.stages.0.max_tilt=0.2``): the list is the one in
+    ``data`` (a preset's) or else the field's default."""
     node, current_model = data, model
-    for i, part in enumerate(path):
+    i = 0
+    while i < len(path):
+        part = path[i]
         dotted = ".".join(path[: i + 1])
         fields = current_model.model_fields if current_model is not None else None
         if fields is not None and part not in fields:
@@ -502,6 +517,11 @@ def _set_dotted(data: dict[str, Any], path: list[str], value: Any, model: type[B
             node[part] = value
             return
         annotation = fields[part].annotation if fields is not None else None
+        item_model = _list_item_model(annotation)
+        if item_model is not None:
+            node, current_model = _indexed_item(node, part, fields[part], path, i, item_model, value)
+            i += 2
+            continue
         sub_model = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
         if (
             sub_model is None
@@ -519,6 +539,35 @@ def _set_dotted(data: dict[str, Any], path: list[str], value: Any, model: type[B
             raise ConfigError(f"key '{dotted}' is a value, not a section: cannot set '{'.'.join(path)}'")
         node[part] = child
         node, current_model = child, sub_model
+        i += 1
+
+
+def _list_item_model(annotation) -> type[BaseModel] | None:
+    """``M`` for a ``list[M]`` field whose items are sections, else None."""
+    if getattr(annotation, "__origin__", None) is not list:
+        return None
+    (item,) = getattr(annotation, "__args__", (None,))
+    return item if isinstance(item, type) and issubclass(item, BaseModel) else None
+
+
+def _indexed_item(node: dict, part: str, field, path: list[str], i: int, item_model, value):
+    """``(item dict, item model)`` for ``path[i]`` a list of sections and ``path[i + 1]`` its index,
+    which a key must follow (the item's other fields stay as they are)."""
+    dotted = ".".join(path[: i + 1])
+    if i + 2 >= len(path) or not path[i + 1].isdigit():
+        raise ConfigError(
+            f"key '{dotted}' is a list of sections: set one item's key, e.g. '{dotted}.0.name', "
+            f"or the whole list as '{dotted}=[...]' (in: '{'.'.join(path)}' = {value!r})"
+        )
+    items = node.get(part)
+    if items is None:
+        items = field.get_default(call_default_factory=True)
+    items = [x.model_dump() if isinstance(x, BaseModel) else dict(x) for x in items]
+    k = int(path[i + 1])
+    if k >= len(items):
+        raise ConfigError(f"key '{dotted}.{k}': '{dotted}' has {len(items)} items (0 to {len(items) - 1})")
+    node[part] = items
+    return items[k], item_model
 
 
 def _is_dict(annotation) -> bool:

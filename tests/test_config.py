@@ -1,5 +1,7 @@
 """Configuration: presets, validation errors that name key/value/closest key, dotted overrides."""
 
+import re
+
 import pytest
 import yaml
 
@@ -111,6 +113,32 @@ def test_out_of_range_value_is_named(override, key):
 def test_setting_into_a_value_is_an_error():
     with pytest.raises(ConfigError, match="not a section"):
         load_config("smoke", ["ppo.num_envs.x=3"])
+
+
+def test_an_indexed_override_sets_one_stage_and_keeps_the_rest():
+    """``curriculum.stages.N.key=value`` edits the preset's stage N (or the default list's) field
+    by field; the other stages and fields stay."""
+    base = load_config("paper-constraint").curriculum.stages
+    stages = load_config("paper-constraint", ["curriculum.stages.0.end_when_tipped=true"]).curriculum.stages
+    assert stages[0].end_when_tipped and not base[0].end_when_tipped
+    assert stages[0].model_copy(update={"end_when_tipped": False}) == base[0] and stages[1:] == base[1:]
+    default = load_config("smoke", ["curriculum.stages.1.max_tilt=0.2"]).curriculum.stages
+    assert default[1].max_tilt == pytest.approx(0.2) and default[0].max_tilt is None
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("curriculum.stages.3.max_tilt=0.2", "has 3 items"),
+        ("curriculum.stages.first.max_tilt=0.2", "list of sections"),
+        ("curriculum.stages.0=3", "list of sections"),
+        ("curriculum.stages.0.max_tlt=0.2", "closest valid key: 'curriculum.stages.0.max_tilt'"),
+        ("curriculum.stages.1.end_when_tipped=true", "end_when_tipped needs max_tilt"),
+    ],
+)
+def test_a_bad_indexed_override_is_named(override, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        load_config("paper-constraint", [override])
 
 
 def test_unknown_preset_suggests_closest():

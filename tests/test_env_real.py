@@ -13,6 +13,7 @@ import pytest
 
 from fcg.config import load_config
 from fcg.env import make_env
+from fcg.env.math import axis_angle_to_quat, quat_mul
 from fcg.env.scripted import grasp_approach_action, grasp_lift_action
 from fcg.env.starts import FINGERS
 
@@ -195,8 +196,9 @@ def test_eval_mode_random_policy_has_no_pregrasp(explicit_eval):
 
 @pytest.fixture(scope="module")
 def constraint(smoke_dataset):
-    """The constraint representation with the paper's 3 stages (reach, lift, full)."""
-    stages = load_config("paper-constraint").curriculum.stages
+    """The constraint representation with the paper's 3 stages (reach, lift, full), the reach
+    stage ending an episode once the object is knocked over (``end_when_tipped``)."""
+    stages = load_config("paper-constraint", ["curriculum.stages.0.end_when_tipped=true"]).curriculum.stages
     return _compiled(smoke_dataset, env__representation="constraint", curriculum__stages=stages)
 
 
@@ -301,6 +303,28 @@ def test_reach_stage_success_needs_the_object_standing(constraint):
     assert success(reach, 0.0) and success(reach, 0.9 * max_tilt)
     assert not success(reach, 1.1 * max_tilt) and not success(reach, np.pi / 2)
     assert not success(lift, 0.0) and success(lift, np.pi / 2, clearance=0.2)
+
+
+def test_a_knocked_over_object_ends_a_reach_episode_as_a_failure(constraint):
+    """Every object laid on its side (30 cm up, clear of the table): one step at the reach stage
+    (max_tilt, end_when_tipped) ends each episode as ``tipped``, neither a success nor a timeout;
+    the same step at the lift stage (no upright rule) ends none."""
+    env, reset, step = constraint
+    names = [s.name for s in env.cfg.curriculum.stages]
+    state = reset(jax.random.PRNGKey(0), names.index("reach"))
+    a = env.object_qpos
+    qpos = state.data.qpos
+    side = axis_angle_to_quat(jnp.array([np.pi / 2, 0.0, 0.0]))
+    qpos = qpos.at[:, a + 2].add(0.3).at[:, a + 3 : a + 7].set(quat_mul(side[None], qpos[:, a + 3 : a + 7]))
+    lying = state.replace(data=state.data.replace(qpos=qpos, qvel=jnp.zeros_like(state.data.qvel)))
+    action = jnp.zeros((env.num_envs, env.action_size))
+    at_reach = step(lying, action)
+    m = {k: np.asarray(v) for k, v in at_reach.metrics.items()}
+    assert np.all(m["dist/tilt"] > 1.2), m["dist/tilt"]
+    assert np.all(np.asarray(at_reach.done)) and np.all(m["tipped"] == 1), m["tipped"]
+    assert not np.any(m["success"]) and not np.any(m["timeout"]) and not np.any(m["fell"])
+    at_lift = step(env.set_stage(lying, names.index("lift")), action)
+    assert not np.any(np.asarray(at_lift.done)) and not np.any(np.asarray(at_lift.metrics["tipped"]))
 
 
 def test_constraint_lift_stage_needs_the_lift(constraint):

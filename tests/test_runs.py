@@ -233,6 +233,21 @@ def test_compare_png_depends_on_data(registry, config, tmp_path):
     assert pixels.std() > 5  # not a blank canvas
 
 
+def test_a_run_keeps_its_colour_in_a_panel_where_an_earlier_run_lacks_the_metric(registry, config):
+    """Colours follow the compared runs, not the curves a panel happens to have: a metric logged
+    only by the second run is drawn in the second run's colour (C1), as in its other panels."""
+    from fcg.runs.compare import _group_curves
+
+    _make_group(registry, config, "old", 0.05, seeds=1)
+    new = registry.create(config, name="new")
+    with new.metrics_writer(tensorboard=False) as w:
+        for i in range(5):
+            w.log(i * 100, {"train/success": 0.1 * i, "env/dist/tilt": 0.5}, wall_time=i * 2.0)
+    runs = sorted(registry.list(), key=lambda r: r.meta()["name"] != "old-s0")
+    assert [c.index for c in _group_curves(runs, "train/success")] == [0, 1]
+    assert [c.index for c in _group_curves(runs, "env/dist/tilt")] == [1]
+
+
 def test_compare_without_the_metric_is_an_error(registry, config, tmp_path):
     _make_group(registry, config, "g", 0.05, seeds=1)
     with pytest.raises(RunError, match="none of the runs"):

@@ -303,6 +303,7 @@ class Env:
         self.stage_placement = jnp.asarray([PLACEMENTS.index(s.placement) for s in stages], jnp.int32)
         self.stage_lift = jnp.asarray([s.lift_required for s in stages])
         self.stage_max_tilt = jnp.asarray([math.inf if s.max_tilt is None else s.max_tilt for s in stages])
+        self.stage_end_tipped = jnp.asarray([s.end_when_tipped for s in stages])
         self.num_stages = len(stages)
         self.initial_stage = 0 if cfg.curriculum.enabled else self.num_stages - 1
 
@@ -667,7 +668,16 @@ class Env:
         info["final_instance_id"] = info["instance_id"]
         zeros = jnp.zeros(self.num_envs)
         metrics = {f"reward/{t}": zeros for t in self.terms}
-        names = ("success", "fell", "timeout", "nan_reset", "episode_done", "lambda", "lift_clearance")
+        names = (
+            "success",
+            "fell",
+            "tipped",
+            "timeout",
+            "nan_reset",
+            "episode_done",
+            "lambda",
+            "lift_clearance",
+        )
         names += ("pregrasp",) if self.mode == "eval" else ()
         names += ("index_error",) if self._runs_grasp_test() else ()
         for name in names + ("dist/pos", "dist/rot", "dist/joints", "dist/tilt"):
@@ -752,17 +762,21 @@ class Env:
         fell = (q["obj_pos"][2] < self.table_height + self.cfg.env.fall_height) | self._off_table(
             q["obj_pos"]
         )
+        stage = info["stage"]  # knocked over in a stage that needs the object standing: a failure
+        tipped = self.stage_end_tipped[stage] & (q["tilt"] > self.stage_max_tilt[stage]) & ~testing
         timeout = (info["step"] >= self.episode_steps) & ~testing
         success = success & ~bad
         finished = finished & ~bad
         fell = fell & ~bad
-        done = finished | fell | timeout | bad
-        truncated = timeout & ~(finished | fell | bad)
+        tipped = tipped & ~(finished | fell | bad)
+        done = finished | fell | tipped | timeout | bad
+        truncated = timeout & ~(finished | fell | tipped | bad)
         safe = lambda x: jnp.where(bad, 0.0, x)  # noqa: E731 (no NaN leaks into the learner)
         metrics = {f"reward/{t}": safe(v) for t, v in contributions.items()}
         metrics.update(
             success=success.astype(jnp.float32),
             fell=fell.astype(jnp.float32),
+            tipped=tipped.astype(jnp.float32),
             timeout=truncated.astype(jnp.float32),
             nan_reset=bad.astype(jnp.float32),
             episode_done=done.astype(jnp.float32),

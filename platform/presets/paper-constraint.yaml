@@ -9,7 +9,7 @@ curriculum:
   # and D_ip did not fall in 300 k CPU steps (docs/results.md, session 14).
   # The reach stage's success also needs the object standing (max_tilt, rad; not the paper's):
   # without it GPU run 4 learnt to knock drills and spray bottles over and meet the constraint on
-  # the lying object (docs/results.md "GPU run 4"), which no lift stage can build on.
+  # the lying object (docs/results.md "The upright rule"), which no lift stage can build on.
   stages:
     - {name: reach, placement: near, lift_required: false, max_tilt: 0.3, disabled_terms: [r_man], advance_success: 0.5}
     - {name: lift, placement: far, lift_required: true, disabled_terms: [r_man], advance_success: 0.5}

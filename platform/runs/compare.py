@@ -41,6 +41,7 @@ class Curve:
     mean: np.ndarray
     half_width: np.ndarray | None  # None for a single run
     n_runs: int
+    index: int  # the group's place among all the compared groups: its colour in every panel
 
 
 def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve]:
@@ -50,7 +51,7 @@ def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve
         label = meta.get("group") or f"{meta.get('name')} ({run.id[-4:]})"
         groups.setdefault(label, []).append((run, meta))
     curves = []
-    for label, members in groups.items():
+    for index, (label, members) in enumerate(groups.items()):
         data = []
         for run, _ in members:
             steps, walls, values = series(run.metrics(), metric)
@@ -60,7 +61,7 @@ def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve
             continue
         if len(data) == 1:
             s, w, v = data[0]
-            curves.append(Curve(label, s, w, v, None, 1))
+            curves.append(Curve(label, s, w, v, None, 1, index))
             continue
         end = min(d[0][-1] for d in data)
         start = max(d[0][0] for d in data)
@@ -68,7 +69,7 @@ def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve
         vals = np.stack([np.interp(grid, s, v) for s, _, v in data])
         walls = np.stack([np.interp(grid, s, w) for s, w, _ in data])
         mean, half = mean_confidence_interval(vals)
-        curves.append(Curve(label, grid, walls.mean(axis=0), mean, half, len(data)))
+        curves.append(Curve(label, grid, walls.mean(axis=0), mean, half, len(data), index))
     return curves
 
 
@@ -111,8 +112,8 @@ def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title:
         curves = _group_curves(runs, metric)
         for col, use_wall in enumerate((False, True)):
             ax = axes[row][col]
-            for i, curve in enumerate(curves):
-                color = f"C{i % 10}"
+            for curve in curves:
+                color = f"C{curve.index % 10}"  # a run without this metric keeps the others' colours
                 x = curve.wall / 60.0 if use_wall else curve.steps
                 label = curve.label + (f" (n={curve.n_runs})" if curve.n_runs > 1 else "")
                 ax.plot(x, curve.mean, color=color, label=label, lw=1.6)
