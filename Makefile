@@ -9,7 +9,7 @@ SYSTAMP := $(VENV)/.system-stamp
 export MPLBACKEND := Agg
 export JAX_PLATFORMS ?= cpu
 
-.PHONY: setup system-deps test test-all demo lint bench clean-venv gpu-wheels screenshots
+.PHONY: setup system-deps test test-all demo lint bench clean-venv gpu-wheels gpu-data screenshots
 
 setup: $(STAMP) $(SYSTAMP)
 
@@ -89,6 +89,12 @@ GPU_EVAL_WHEELS := mcap==1.6.0 zstandard==0.26.0
 GPU_DOWNLOAD := $(PYTHON) -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
   --implementation cp --platform manylinux_2_28_x86_64 --platform manylinux_2_27_x86_64 \
   --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 --platform manylinux1_x86_64
+# The dataset a GPU training call carries: .data/paper without its visual meshes (no training
+# reads them; 9.1 of 13.1 MB), hard links, so no copy on disk (docs/gpu.md).
+gpu-data:
+	rm -rf .gpu-data && mkdir -p .gpu-data && cp -al .data/paper .gpu-data/paper
+	find .gpu-data/paper -name visual.obj -delete
+	@du -sh .gpu-data
 gpu-wheels:
 	rm -rf .whl .whl-eval && mkdir -p .whl .whl-eval
 	$(GPU_DOWNLOAD) -d .whl $(GPU_WHEELS)

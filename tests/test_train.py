@@ -10,12 +10,12 @@ import pytest
 
 from fcg.cli import main
 from fcg.config import load_config
-from fcg.evaluate.evaluate import deterministic_policy, eval_env, load_policy_state
+from fcg.evaluate.evaluate import deterministic_policy, eval_env, load_policy_state, resolve_target
 from fcg.evaluate.protocol import run_attempts
 from fcg.runs.registry import Registry
-from fcg.train.checkpoint import list_checkpoints
+from fcg.train.checkpoint import list_checkpoints, read_meta
 from fcg.train.sweep import plan_sweep
-from fcg.train.trainer import train
+from fcg.train.trainer import STAGE_CHECKPOINTS, train
 
 
 def _config(tmp_path, *sets):
@@ -79,6 +79,12 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     events = [r for r in split.metrics() if r.get("event") == "curriculum_advance"]
     assert len(events) == 1
     assert len(list_checkpoints(split.checkpoints)) <= config.logging.keep_checkpoints
+    # the policy that passed the stage is kept apart from the rotation, at the advance's step
+    for run in (whole, split):
+        (kept,) = list_checkpoints(run.path / STAGE_CHECKPOINTS)
+        (advance,) = [r["step"] for r in run.metrics() if r.get("event") == "curriculum_advance"]
+        assert read_meta(kept)["curriculum"]["stage"] == 1 and read_meta(kept)["env_steps"] == advance
+        assert resolve_target(str(kept), tmp_path) == (run, kept)  # fcg eval takes it as it is
 
 
 def _fcg(*args):
@@ -135,6 +141,43 @@ def test_cli_time_limit_resume_of_a_copied_folder_and_eval(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["eval", str(checkpoint), "--stage", "2"])
     assert exc.value.code == 2
+
+
+def test_fork_starts_a_new_run_where_the_source_stopped(tmp_path, capsys):
+    """``--fork RUN`` with a changed config: a new run that continues the source's checkpoint
+    (its steps, stage and parameters; the first update after it is logged next) under its own
+    config, the source untouched. A fork whose batch or stages do not fit the checkpoint is refused
+    before any run folder is made."""
+    root = str(tmp_path)
+    config = _config(tmp_path, "ppo.total_env_steps=8192")  # 8 updates of 64 x 16
+    registry = Registry(root)
+    source = registry.create(config, name="src")
+    train(source, config, stop_after_updates=3, show_progress=False)
+    source_files = sorted(p.name for p in source.path.rglob("*"))
+    source_metrics = (source.path / "metrics.jsonl").read_text()
+    base = ["train", "--preset", "toy", "--root", root, "--set", "ppo.total_env_steps=8192",
+            "--set", "logging.tensorboard=false"]  # fmt: skip
+    _fcg(*base, "--set", "ppo.learning_rate=1e-5", "--name", "fork", "--fork", "src")
+    fork = registry.get("fork")
+    meta = fork.meta()
+    assert meta["forked_from"]["run"] == source.id and meta["forked_from"]["checkpoint"].endswith(
+        "ckpt-000000003072.npz"
+    )
+    assert meta["status"] == "finished" and (meta["updates"], meta["env_steps"]) == (8, 8192)
+    assert fork.config().ppo.learning_rate == pytest.approx(1e-5)
+    steps = _steps(fork)
+    assert steps[0] > 3072 and steps[-1] == 8192  # it continued, it did not start over
+    assert sorted(p.name for p in source.path.rglob("*")) == source_files
+    assert (source.path / "metrics.jsonl").read_text() == source_metrics
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for bad, message in ((["--set", "ppo.num_envs=32"], "keep the source's ppo.num_envs"),
+                         (["--fork", "no-such-run"], "no-such-run")):  # fmt: skip
+        with pytest.raises(SystemExit) as exc:
+            main([*base, "--name", "bad", *(["--fork", "src"] if "--fork" not in bad else []), *bad])
+        assert exc.value.code != 0
+        captured = capsys.readouterr()
+        assert message in " ".join((captured.out + captured.err).split()), captured
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no run folder for a refused fork
 
 
 def test_resume_rejects_overrides(tmp_path):

@@ -180,7 +180,7 @@ def show(run_id: str, root: str = RootOption) -> None:
         console.print("[red]error.txt:[/red]")
         console.print(error.read_text()[-2000:])
     console.print("[bold]artifacts[/bold]:")
-    for sub in ("checkpoints", "eval", "rollouts"):
+    for sub in ("checkpoints", "stage-checkpoints", "eval", "rollouts"):
         files = sorted(p.name for p in (run.path / sub).glob("*")) if (run.path / sub).is_dir() else []
         console.print(f"  {sub}/: {', '.join(files) if files else '(empty)'}")
 

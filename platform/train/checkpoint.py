@@ -138,3 +138,68 @@ def load_latest(
             continue
         return state, meta, path
     raise CheckpointError(f"{folder}: no readable checkpoint: " + "; ".join(errors))
+
+
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """A checkpoint's ``__meta__`` alone (no leaf is read)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return json.loads(data["__meta__"].tobytes().decode())
+    except (FileNotFoundError, zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+
+
+def check_fits(
+    meta: dict[str, Any], path: Path, steps_per_update: int, num_stages: int, num_instances: int | None = None
+) -> None:
+    """A checkpoint continued under a config (a fork's, or a resumed run's edited one) must keep
+    its env steps per update, have its curriculum stage and (once the env is built) as many object
+    instances as its curriculum windows; ConfigError names the file."""
+    from fcg.errors import ConfigError
+
+    steps, updates = int(meta["env_steps"]), int(meta["update"])
+    if steps != updates * steps_per_update:
+        raise ConfigError(
+            f"{path}: {steps:,} env steps in {updates} updates, not {steps_per_update:,} per update: "
+            "keep the source's ppo.num_envs x ppo.rollout_steps"
+        )
+    stage = int(meta["curriculum"]["stage"])
+    if stage >= num_stages:
+        raise ConfigError(f"{path}: at curriculum stage {stage}, the config has {num_stages} stages")
+    windows = len(meta["curriculum"]["windows"])
+    if num_instances is not None and windows != num_instances:
+        raise ConfigError(
+            f"{path}: curriculum windows of {windows} object instances, the dataset has {num_instances}"
+        )
+
+
+def fork_source(source: str | Path, runs_root: str | Path, config) -> tuple[Path, dict[str, Any]]:
+    """The checkpoint a forked run starts from and what its meta records as ``forked_from``.
+    ``source``: a checkpoint file, or a run (id, prefix, name or folder under ``runs_root``: its
+    newest checkpoint). Checked against ``config`` here (step counts, stages), before the new run
+    exists; whether it fits the network is checked when it is loaded, naming the file."""
+    from fcg.errors import RunError
+    from fcg.runs.registry import Registry
+
+    path, info = Path(source), {}
+    if not path.is_file():
+        run = Registry(runs_root).get(str(source))
+        meta = run.meta()
+        if "exported_from" in meta:
+            raise RunError(f"{run.path}: an exported policy (optimiser state dropped); fork its source run")
+        found = list_checkpoints(run.checkpoints)
+        if not found:
+            raise CheckpointError(f"{run.checkpoints}: no checkpoint to fork")
+        path, info = found[-1], {"run": run.id, "dataset_hash": meta.get("dataset_hash")}
+    ppo = config.ppo
+    check_fits(read_meta(path), path, ppo.num_envs * ppo.rollout_steps, len(config.curriculum.stages))
+    return path, {**info, "checkpoint": str(path.resolve())}
+
+
+def copy_checkpoint(path: Path, folder: str | Path) -> Path:
+    """``path`` copied into ``folder`` under its own name, atomically."""
+    from fcg.utils.atomic import write_bytes
+
+    target = Path(folder) / path.name
+    write_bytes(target, path.read_bytes())
+    return target

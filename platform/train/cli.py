@@ -82,6 +82,12 @@ def register(app: typer.Typer) -> None:
         tags: str = typer.Option(None, "--tags", help="comma-separated tags"),
         group: str = typer.Option(None, "--group", help="group of runs (seeds of one variant)"),
         resume: str = typer.Option(None, "--resume", help="continue this run (id, prefix, name or folder)"),
+        fork: str = typer.Option(
+            None,
+            "--fork",
+            help="a new run with this config, started from that run's newest checkpoint "
+            "(or a checkpoint file): parameters, optimiser, normaliser, step count and curriculum stage",
+        ),
         time_limit: float = typer.Option(
             None, "--time-limit", help="minutes; checkpoint and stop (resumable)"
         ),
@@ -90,6 +96,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Train a policy with PPO (or continue one with --resume, on any number of devices)."""
         if resume is not None:
+            if fork is not None:
+                raise ConfigError("--resume continues a run, --fork starts a new one from it: choose one")
             if overrides or config_file or seed is not None or name or tags or group:
                 raise ConfigError(
                     "--resume continues a run with its own config: drop --set/--config/--seed/--name/--tags/--group"
@@ -125,14 +133,22 @@ def register(app: typer.Typer) -> None:
         if dry_run:
             console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
             return
+        from fcg.train.checkpoint import copy_checkpoint, fork_source
         from fcg.train.trainer import env_factory
 
         env_factory(config)  # a missing env is an error before a run folder exists
+        if fork is not None:  # so is a fork source without a checkpoint
+            fork_path, forked_from = fork_source(fork, root or config.logging.runs_root, config)
         run = Registry(root or config.logging.runs_root).create(
             config, name=name, tags=_tags(tags), group=group
         )
         console.print(f"run {run.id} in {run.path}")
-        run_training(run, config, resume=False, time_limit_min=time_limit, devices=devices)
+        if fork is not None:
+            copy_checkpoint(fork_path, run.checkpoints)
+            # the source's dataset hash: training warns if this config's dataset differs
+            run.update_meta(forked_from=forked_from, dataset_hash=forked_from.get("dataset_hash"))
+            console.print(f"forked from {fork_path}")
+        run_training(run, config, resume=fork is not None, time_limit_min=time_limit, devices=devices)
 
     @app.command()
     def sweep(

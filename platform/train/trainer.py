@@ -26,7 +26,7 @@ from fcg.errors import ConfigError, FcgError
 from fcg.runs.metrics import truncate_metrics
 from fcg.runs.registry import Run, device_description, now_iso
 from fcg.train import exported, ppo
-from fcg.train.checkpoint import list_checkpoints, load_latest, save_checkpoint
+from fcg.train.checkpoint import check_fits, list_checkpoints, load_latest, save_checkpoint
 from fcg.train.curriculum import CurriculumScheduler
 from fcg.train.devices import Placement, check_batch_divides, local_mesh
 from fcg.utils.atomic import remove_temp_files
@@ -127,6 +127,9 @@ class _Window:
         self.length_sum += float(stats["episode_length_sum"])
         for key, value in stats["metrics"].items():
             self.metric_sums[key] = self.metric_sums.get(key, 0.0) + float(value)
+
+
+STAGE_CHECKPOINTS = "stage-checkpoints"  # <run>/stage-checkpoints/ckpt-*.npz: one per stage advance
 
 
 def metric_name(key: str) -> str:
@@ -256,6 +259,7 @@ def train(
             run.checkpoints, state, warn=lambda msg: console.print(f"[yellow]warning: {msg}[/yellow]")
         )
         state = placement.put_state(state)
+        check_fits(meta, checkpoint_path, steps_per_update, len(config.curriculum.stages), env.num_instances)
         scheduler.load_state_dict(meta["curriculum"])
         update, wall_offset = int(meta["update"]), float(meta["wall_time"])
         truncate_metrics(run.path, int(meta["env_steps"]))
@@ -268,13 +272,14 @@ def train(
     update_fn = placement.jit_update(env, cfg, config.env.privileged_critic)
     shared = placement.put_state(env.shared_arrays())
 
-    def save(reason: str) -> Path:
+    def save(reason: str, folder: Path | None = None, keep: int | None = None) -> Path:
         meta = {
             "run_id": run.id, "update": update, "total_updates": total_updates,
             "env_steps": update * steps_per_update, "wall_time": wall_offset + time.monotonic() - t_start,
             "curriculum": scheduler.state_dict(), "seed": config.seed, "time": now_iso(), "reason": reason,
         }  # fmt: skip
-        return save_checkpoint(run.checkpoints, jax.device_get(state), meta, config.logging.keep_checkpoints)
+        folder, keep = folder or run.checkpoints, keep or config.logging.keep_checkpoints
+        return save_checkpoint(folder, jax.device_get(state), meta, keep)
 
     t_start = time.monotonic()  # the time limit and wall time count the trace and compile
     if not placement.sharded:  # a later process loads the traced update (exported.py)
@@ -314,6 +319,10 @@ def train(
                         f"({scheduler.stage_config.name}) at {env_steps:,} env steps"
                     )
                     carry = placement.put_carry(ppo.set_stage(carry, scheduler.stage))
+                    # the policy that passed the stage, kept whatever logging.keep_checkpoints says
+                    # (later stages can unlearn it: GPU run 5's reach skill after its lift stage)
+                    kept = save("stage passed", run.path / STAGE_CHECKPOINTS, keep=scheduler.num_stages)
+                    progress.console.print(f"kept {kept.relative_to(run.path)} (fcg eval / runs export it)")
                 last = update == total_updates
                 if updates_this_process == 1:  # the first update compiled: keep it out of steps/s
                     last_log_time, last_log_update = time.monotonic(), update
