@@ -169,6 +169,11 @@ def test_fork_starts_a_new_run_where_the_source_stopped(tmp_path, capsys):
     assert steps[0] > 3072 and steps[-1] == 8192  # it continued, it did not start over
     assert sorted(p.name for p in source.path.rglob("*")) == source_files
     assert (source.path / "metrics.jsonl").read_text() == source_metrics
+    # an exported policy (parameters and normaliser, Adam's moments zeroed) forks too, and says so
+    _fcg("runs", "export", "src", "--name", "src-export", "--root", root)
+    _fcg(*base, "--name", "from-export", "--fork", "src-export")
+    forked = registry.get("from-export").meta()
+    assert forked["status"] == "finished" and forked["forked_from"]["optimiser"].startswith("zeroed")
     before = sorted(p.name for p in tmp_path.iterdir())
     for bad, message in ((["--set", "ppo.num_envs=32"], "keep the source's ppo.num_envs"),
                          (["--fork", "no-such-run"], "no-such-run")):  # fmt: skip

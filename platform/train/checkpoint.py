@@ -177,20 +177,21 @@ def fork_source(source: str | Path, runs_root: str | Path, config) -> tuple[Path
     """The checkpoint a forked run starts from and what its meta records as ``forked_from``.
     ``source``: a checkpoint file, or a run (id, prefix, name or folder under ``runs_root``: its
     newest checkpoint). Checked against ``config`` here (step counts, stages), before the new run
-    exists; whether it fits the network is checked when it is loaded, naming the file."""
-    from fcg.errors import RunError
+    exists; whether it fits the network is checked when it is loaded, naming the file. An exported
+    policy (``fcg runs export``: Adam's moments zeroed) can be forked: ``info["optimiser"]`` says
+    that Adam starts afresh, which a resume would hide and a new run states."""
     from fcg.runs.registry import Registry
 
     path, info = Path(source), {}
     if not path.is_file():
         run = Registry(runs_root).get(str(source))
         meta = run.meta()
-        if "exported_from" in meta:
-            raise RunError(f"{run.path}: an exported policy (optimiser state dropped); fork its source run")
         found = list_checkpoints(run.checkpoints)
         if not found:
             raise CheckpointError(f"{run.checkpoints}: no checkpoint to fork")
         path, info = found[-1], {"run": run.id, "dataset_hash": meta.get("dataset_hash")}
+        if "exported_from" in meta:
+            info["optimiser"] = "zeroed by the export: Adam starts afresh"
     ppo = config.ppo
     check_fits(read_meta(path), path, ppo.num_envs * ppo.rollout_steps, len(config.curriculum.stages))
     return path, {**info, "checkpoint": str(path.resolve())}

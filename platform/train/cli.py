@@ -107,7 +107,7 @@ def register(app: typer.Typer) -> None:
             if "exported_from" in meta:
                 raise RunError(
                     f"{run.path}: an exported policy (optimiser state dropped); resume its source run "
-                    f"{meta['exported_from'].get('run')} instead"
+                    f"{meta['exported_from'].get('run')} instead, or start a new run from it with --fork"
                 )
             if (
                 meta.get("status") == "running"
@@ -147,7 +147,8 @@ def register(app: typer.Typer) -> None:
             copy_checkpoint(fork_path, run.checkpoints)
             # the source's dataset hash: training warns if this config's dataset differs
             run.update_meta(forked_from=forked_from, dataset_hash=forked_from.get("dataset_hash"))
-            console.print(f"forked from {fork_path}")
+            note = f" (optimiser {forked_from['optimiser']})" if "optimiser" in forked_from else ""
+            console.print(f"forked from {fork_path}{note}")
         run_training(run, config, resume=fork is not None, time_limit_min=time_limit, devices=devices)
 
     @app.command()
