@@ -124,6 +124,8 @@ curriculum:
   - name: reach
     placement: near
     lift_required: false
+    max_tilt: 0.3
+    end_when_tipped: false
     disabled_terms:
     - r_man
     advance_success: 0.5
@@ -131,6 +133,8 @@ curriculum:
   - name: lift
     placement: far
     lift_required: true
+    max_tilt: null
+    end_when_tipped: false
     disabled_terms:
     - r_man
     advance_success: 0.5
@@ -138,6 +142,8 @@ curriculum:
   - name: full
     placement: full
     lift_required: true
+    max_tilt: null
+    end_when_tipped: false
     disabled_terms: []
     advance_success: 1.0
     min_episodes_per_instance: 20
