@@ -175,6 +175,8 @@ def test_fork_starts_a_new_run_where_the_source_stopped(tmp_path, capsys):
     forked = registry.get("from-export").meta()
     assert forked["status"] == "finished" and forked["forked_from"]["optimiser"].startswith("zeroed")
     before = sorted(p.name for p in tmp_path.iterdir())
+    _fcg(*base, "--name", "dry", "--fork", "src", "--dry-run")  # checks the source, makes no run
+    assert "would fork" in " ".join(capsys.readouterr().out.split())
     for bad, message in ((["--set", "ppo.num_envs=32"], "keep the source's ppo.num_envs"),
                          (["--fork", "no-such-run"], "no-such-run")):  # fmt: skip
         with pytest.raises(SystemExit) as exc:

@@ -130,15 +130,18 @@ def register(app: typer.Typer) -> None:
         sets = list(overrides) + ([f"seed={seed}"] if seed is not None else [])
         config = load_config(preset, sets, config_file)
         prepare_devices(config, devices)
+        from fcg.train.checkpoint import copy_checkpoint, fork_source
+
+        if fork is not None:  # a source that does not fit is an error before a run folder exists
+            fork_path, forked_from = fork_source(fork, root or config.logging.runs_root, config)
         if dry_run:
             console.print(Syntax(to_yaml(config), "yaml", theme="ansi_dark", background_color="default"))
+            if fork is not None:
+                console.print(f"would fork {fork_path} (env steps per update and stage fit this config)")
             return
-        from fcg.train.checkpoint import copy_checkpoint, fork_source
         from fcg.train.trainer import env_factory
 
-        env_factory(config)  # a missing env is an error before a run folder exists
-        if fork is not None:  # so is a fork source without a checkpoint
-            fork_path, forked_from = fork_source(fork, root or config.logging.runs_root, config)
+        env_factory(config)  # so is a missing env
         run = Registry(root or config.logging.runs_root).create(
             config, name=name, tags=_tags(tags), group=group
         )
