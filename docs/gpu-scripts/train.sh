@@ -8,8 +8,9 @@
 # and no deeply nested folders, so a plain run folder would come back without its checkpoints):
 # it is unpacked into /tmp/runs, trained, and packed again into $OUT/<NAME>.tgz (copy it back into
 # .gpu-runs/ for the next call). The XLA cache travels the same way, as .gpu-runs/jax-cache.tgz
-# (packed when at most CACHE_MAX_MB, default 16). metrics.jsonl, meta.json, train.log (the whole
-# console output) and eval/results.* also come back loose.
+# (packed when at most CACHE_MAX_MB, default 8). metrics.jsonl, meta.json, train.log (the whole
+# console output), the checkpoints of stage advances (stage-ckpt-*.npz) and eval/results.* also
+# come back loose.
 # The dataset: `make gpu-data` (.gpu-data/paper: .data/paper without the visual meshes, which no
 # training reads: 4 MB less to carry); a run that recorded .data/paper as its root finds it there.
 . docs/gpu-scripts/device-env.sh
@@ -43,8 +44,11 @@ else
 fi
 [ -f $OUT/train.log ] && { grep -E "^update: |resumed from|forked from" $OUT/train.log; tail -15 $OUT/train.log; }
 RUN=$(ls -d /tmp/runs/*/ | head -1); RUN=${RUN%/}
-pack() { tar -czf $OUT/$NAME.tgz.part -C /tmp/runs $(basename $RUN) && mv $OUT/$NAME.tgz.part $OUT/$NAME.tgz; }
+# the policy of each stage advance comes back loose (stage-<ckpt>.npz, 1.5 MB): in the archive it
+# would travel with every later call, and the carry has no room for it beside the compiled cache
+pack() { tar -czf $OUT/$NAME.tgz.part --exclude=stage-checkpoints -C /tmp/runs $(basename $RUN) && mv $OUT/$NAME.tgz.part $OUT/$NAME.tgz; }
 pack && cp $RUN/metrics.jsonl $RUN/meta.json $OUT/   # first: a call cut short during eval keeps its training
+for f in $RUN/stage-checkpoints/*.npz; do [ -f "$f" ] && cp "$f" $OUT/stage-$(basename "$f"); done
 if [ "${EVAL:-0}" = 1 ]; then
   timeout ${EVAL_TIMEOUT:-240} python3 -m fcg eval $NAME --root /tmp/runs ${EVAL_ARGS:-} 2>&1 | grep -v -i warp | tail -30
   pack; [ -d $RUN/eval ] && cp $RUN/eval/results.json $RUN/eval/results.md $OUT/ 2>/dev/null
