@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 from pathlib import Path
 
 from fcg.config import DatasetConfig
+from fcg.errors import DatasetError
 
 
 def fcg_home() -> Path:
@@ -34,8 +36,31 @@ def resolve_dataset(name_or_path: str) -> Path:
     return dataset_root(DatasetConfig(name=name_or_path))
 
 
+# the artifacts training and evaluation read besides meta.json's category and split
+# (fcg.env.env.load_instance); meta.json itself is provenance: it holds the cache keys of the
+# bake's checks, which hash the code that ran them
+CONTENT_ARTIFACTS = ("collision.npz", "sdf.npz", "grasps.json")
+
+
 def dataset_hash(root: str | Path) -> str:
-    """First 16 hex digits of the SHA-256 of the dataset's ``manifest.json`` ('' without one): what
-    a run, an export and a recording name as the dataset they used."""
+    """What a run, an export and a recording name as the dataset they used: the first 16 hex
+    digits of the SHA-256 of the manifest's content view, each instance's category, split and the
+    hashes of its collision hulls, SDF and grasps ('' without a manifest). Provenance is left out
+    (meta.json, the visual mesh, source paths, the grip checks' summaries), so a re-bake that gives
+    the same objects and grasps after an unrelated code change names the same dataset, and a
+    dataset with its visual meshes removed (``make gpu-data``) is the same dataset."""
     manifest = Path(root) / "manifest.json"
-    return hashlib.sha256(manifest.read_bytes()).hexdigest()[:16] if manifest.is_file() else ""
+    if not manifest.is_file():
+        return ""
+    try:
+        content = {
+            name: {
+                "category": entry["category"],
+                "split": entry["split"],
+                "artifacts": {f: entry["artifacts"][f] for f in CONTENT_ARTIFACTS if f in entry["artifacts"]},
+            }
+            for name, entry in sorted(json.loads(manifest.read_text())["instances"].items())
+        }
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise DatasetError(f"{manifest}: not a dataset manifest ({exc!r}); bake the dataset again") from None
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
