@@ -26,12 +26,10 @@ if [ -n "${FORK:-}" ]; then
   [ -z "$(ls /tmp/runs)" ] || { echo "FORK=$FORK: .gpu-runs/$NAME.tgz exists already (resume it instead)"; exit 2; }
   tar -xzf $R/.gpu-runs/$FORK.tgz -C /tmp/fork || exit 2
 fi
-# XLA's per-fusion autotune results from an H100 call (session 17, jaxlib 0.11.2: 1,103 entries,
-# 46 kB; XLA keys them by device and version, so on other cards nothing matches and it autotunes):
-# a resumed call that had them reached its first metrics row 19 s into training against 67-82 s
-# without (docs/performance.md). Then the persistent XLA cache of an earlier call, over it (same
-# code, config and GPU kind: a resume loads its compiled update instead of compiling it again).
-tar -xzf $R/docs/gpu-scripts/autotune-h100.tgz -C /tmp/fcgh
+# The persistent XLA cache of an earlier call (same code, config and GPU kind: a resume loads its
+# exported update and compiled program instead of tracing and compiling them again). Session 17's
+# seed of XLA's autotune results alone was removed in session 18: a fresh call with it compiled as
+# long as one without (docs/results.md "The compile, seeded").
 [ -f $R/.gpu-runs/jax-cache.tgz ] && tar -xzf $R/.gpu-runs/jax-cache.tgz -C /tmp/fcgh && du -sh /tmp/fcgh/jax-cache
 if [ "$MINUTES" = 0 ]; then          # evaluate only (EVAL=1): the archive's run as it is
   [ -n "$(ls /tmp/runs)" ] || { echo "no .gpu-runs/$NAME.tgz to evaluate"; exit 1; }
