@@ -7,9 +7,10 @@ joint, lift: ``fcg.env.scripted.grasp_lift_action``), with r_reach and r_hold sw
 lift stage (the next GPU call's fork), and prints each term's summed contribution per category,
 so the preset's reward is the same sum without the r_reach and r_hold columns; and, for r_hold,
 the deepest of the 6 hold points seen and the term's mean per step for several rho (the preset's
-``reward.hold_rho`` is 1 cm: a point pays once its rho-sphere lies wholly inside the object).
+``reward.hold_rho`` is 1 cm: a point pays once its rho-sphere lies wholly inside the object),
+for the hold points between the thumb and ``--finger`` (r_hold's: the middle finger).
 
-    python docs/analysis/lift_stage_reward.py [--dataset DIR] [--steps 200]
+    python docs/analysis/lift_stage_reward.py [--dataset DIR] [--steps 200] [--finger middle]
 """
 
 from __future__ import annotations
@@ -30,22 +31,24 @@ from fcg.evaluate.evaluate import eval_env
 RHOS = (0.0, 0.002, 0.005, 0.01)  # m: r_hold's rho, the preset's (0.01) last
 
 
-def hold_sdf(env, state) -> np.ndarray:
-    """Per slot: the SDF at the 6 hold points ``[N, 6]`` (m, negative inside the object)."""
+def hold_sdf(env, state, finger: str) -> np.ndarray:
+    """Per slot: the SDF at the 6 hold points between the thumb and ``finger`` ``[N, 6]`` (m,
+    negative inside the object; r_hold's are the middle finger's)."""
     d = state.data
     tips, mids = d.site_xpos[:, env.tip_sites], d.site_xpos[:, env.mid_sites]
-    thumb, middle = FINGERS.index("thumb"), FINGERS.index("middle")
-    points = R.hold_points(tips[:, thumb], tips[:, middle], mids[:, middle])  # [N, 6, 3]
+    thumb, other = FINGERS.index("thumb"), FINGERS.index(finger)
+    points = R.hold_points(tips[:, thumb], tips[:, other], mids[:, other])  # [N, 6, 3]
     obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
     local = jax.vmap(point_to_frame)(obj_pos, obj_quat, points)
     return np.asarray(jax.vmap(lambda i, p: sdf_query(env.sdf, i, p))(state.info["instance_id"], local))
 
 
-def rollout(env, step, state, policy, steps: int) -> dict[str, np.ndarray]:
+def rollout(env, step, state, policy, steps: int, finger: str) -> dict[str, np.ndarray]:
     """Per slot: each reward term's summed contribution until the slot's first episode ends, the
     step it ended on (-1: it did not), the object's highest clearance over the table, the
     deepest hold point seen (m inside the object) and, per rho of ``RHOS``, r_hold's mean per
-    step (unscaled)."""
+    step (unscaled), both for the hold points between the thumb and ``finger``."""
+    d_max = env._hold_d_max(env.mj_model, finger)
     sums = {k: np.zeros(env.num_envs) for k in state.metrics if k.startswith("reward/")}
     ended = np.full(env.num_envs, -1)
     clearance = np.full(env.num_envs, -np.inf)
@@ -54,10 +57,10 @@ def rollout(env, step, state, policy, steps: int) -> dict[str, np.ndarray]:
     for t in range(steps):
         state = step(state, policy(state))
         live = ended < 0
-        sdf = hold_sdf(env, state)
+        sdf = hold_sdf(env, state, finger)
         depth = np.where(live, np.maximum(depth, -sdf.min(axis=-1)), depth)
         for rho in RHOS:
-            hold[rho] += np.where(live, np.asarray(R.r_hold(sdf, rho, env.hold_d_max)), 0.0)
+            hold[rho] += np.where(live, np.asarray(R.r_hold(sdf, rho, d_max)), 0.0)
         for k in sums:
             sums[k] += np.where(live, np.asarray(state.metrics[k]), 0.0)
         clearance = np.where(
@@ -77,6 +80,12 @@ def main() -> None:
     )
     parser.add_argument("--dataset", default=".data/paper")
     parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument(
+        "--finger",
+        default="middle",
+        choices=FINGERS[1:],
+        help="hold points between the thumb and this finger",
+    )
     args = parser.parse_args()
     cfg = load_config(
         "paper-constraint",
@@ -94,7 +103,8 @@ def main() -> None:
     }
     terms = [f"reward/{t}" for t in env.terms]
     print(f"{env.num_envs} slots, stage 'lift' with r_reach and r_hold on; summed contributions per episode")
-    print("d_k_max of r_hold, mm:", " ".join(f"{1000 * v:.1f}" for v in np.asarray(env.hold_d_max)))
+    d_max = np.asarray(env._hold_d_max(env.mj_model, args.finger))
+    print(f"hold points thumb -> {args.finger}; d_k_max, mm:", " ".join(f"{1000 * v:.1f}" for v in d_max))
     header = [
         "policy",
         "category",
@@ -108,7 +118,7 @@ def main() -> None:
     ]
     print(" | ".join(header))
     for name, policy in policies.items():
-        out = rollout(env, step, state, policy, args.steps)
+        out = rollout(env, step, state, policy, args.steps, args.finger)
         for category in sorted(set(categories)):
             rows = categories == category
             sums = [float(np.mean(out[t][rows])) for t in terms]

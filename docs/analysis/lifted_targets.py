@@ -12,7 +12,11 @@ tip and the hand are in the object's frame when the object first clears the tabl
 Per instance it prints the spread of that lifted pose over the seeds and how many seeds meet r_T
 (a) with the dataset's target and (b) with the target moved to the mean lifted pose of the
 *other* seeds (leave one out, so that a seed is not scored against its own pose): the ceiling a
-target baked from the lifted grasp would give the scripted lift.
+target baked from the lifted grasp would give the scripted lift. Then the reach stage (on the
+table, the object standing, no lift): does the reference approach meet r_T with the dataset's
+target, and with the mean lifted pose as both the target and the grasp it approaches (the hand
+then closes to the lifted joints)? A lifted target is only worth baking if the first stage can
+still be met with it.
 
     python docs/analysis/lifted_targets.py [--dataset .data/paper] [--seeds 4] [--steps 300]
 """
@@ -20,6 +24,8 @@ target baked from the lifted grasp would give the scripted lift.
 from __future__ import annotations
 
 import argparse
+import copy
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -27,15 +33,16 @@ import numpy as np
 
 from fcg.config import load_config
 from fcg.env.math import point_to_frame, pose_in_frame, quat_distance, quat_mul
-from fcg.env.scripted import grasp_lift_action
+from fcg.env.scripted import grasp_approach_action, grasp_lift_action
 from fcg.env.starts import FINGERS
 from fcg.evaluate.evaluate import eval_env
 
 
 def lifted_poses(env, stage: int, seed: int, steps: int) -> tuple[np.ndarray, ...]:
-    """Per slot, over its first attempt: the index tip [3] and hand quaternion [4] in the
-    object's frame at the first step the object is r_T's height up, whether it got there (else
-    NaN poses), whether the attempt met r_T (the env's own success), and the slot's instance."""
+    """Per slot, over its first attempt: the lifted pose ``[15]`` (index tip 3, hand position 3
+    and quaternion 4 in the object's frame, hand joints 5) at the first step the object is r_T's
+    height up, whether it got there (else NaN), whether the attempt met r_T (the env's own
+    success), and the slot's instance."""
     index = env.tip_sites[FINGERS.index("index")]
     site_quat = jnp.asarray(env.mj_model.site_quat[env.hand_site], jnp.float32)
     height = env.cfg.reward.lift_offset
@@ -45,7 +52,8 @@ def lifted_poses(env, stage: int, seed: int, steps: int) -> tuple[np.ndarray, ..
         hand_pos = d.site_xpos[:, env.hand_site]
         hand_quat = jax.vmap(quat_mul, (0, None))(d.xquat[:, env.hand_body], site_quat)
         tip = jax.vmap(point_to_frame)(obj_pos, obj_quat, d.site_xpos[:, index])
-        return tip, jax.vmap(pose_in_frame)(obj_pos, obj_quat, hand_pos, hand_quat)[1]
+        pos_o, quat_o = jax.vmap(pose_in_frame)(obj_pos, obj_quat, hand_pos, hand_quat)
+        return jnp.concatenate([tip, pos_o, quat_o, d.qpos[:, env.hand_qpos]], axis=-1)
 
     @jax.jit
     def advance(state):
@@ -53,27 +61,56 @@ def lifted_poses(env, stage: int, seed: int, steps: int) -> tuple[np.ndarray, ..
         state = env.step(state, grasp_lift_action(env, state))
         # an attempt that meets r_T ends, and the returned data is the next attempt's reset: take
         # the pose of the step before (one control step, < 1.5 cm of lift, earlier)
-        after = local(state.data)
-        tip, quat = (jnp.where(state.done[:, None], b, a) for b, a in zip(before, after, strict=True))
+        pose = jnp.where(state.done[:, None], before, local(state.data))
         lifted = state.metrics["lift_clearance"] >= height
-        return state, tip, quat, lifted, state.done & (state.metrics["success"] > 0.5)
+        return state, pose, lifted, state.done & (state.metrics["success"] > 0.5)
 
     state = jax.jit(env.reset)(jax.random.PRNGKey(seed), stage)
-    tips = np.full((env.num_envs, 3), np.nan)
-    quats = np.full((env.num_envs, 4), np.nan)
+    poses = np.full((env.num_envs, 15), np.nan)
     up = np.zeros(env.num_envs, bool)
     met = np.zeros(env.num_envs, bool)
     ended = np.zeros(env.num_envs, bool)
     for _ in range(steps):
-        state, tip, quat, lifted, success = advance(state)
+        state, pose, lifted, success = advance(state)
         new = np.asarray(lifted) & ~up & ~ended
-        tips[new], quats[new] = np.asarray(tip)[new], np.asarray(quat)[new]
+        poses[new] = np.asarray(pose)[new]
         up |= new
         met |= np.asarray(success) & ~ended
         ended |= np.asarray(state.done)
         if ended.all():
             break
-    return tips, quats, up, met, np.asarray(state.info["instance_id"])
+    return poses, up, met, np.asarray(state.info["instance_id"])
+
+
+def reach_with_lifted_targets(env, lifted: dict[int, np.ndarray], seeds: int, steps: int) -> np.ndarray:
+    """Per slot and seed ``[N, seeds]``: does the reference approach meet the reach stage's r_T
+    (on the table, the object standing) when the constraint target and the grasp it approaches
+    are the lifted ones (``lifted``: instance -> mean lifted pose ``[15]``)? The starts stay the
+    dataset grasp's; instances without a lifted pose keep their own target."""
+    env = copy.copy(env)
+    targets = np.asarray(env.targets).copy()
+    instances = list(env.instances)
+    for i, pose in lifted.items():
+        targets[i] = np.concatenate([pose[:3], pose[6:10]])
+        instances[i] = dataclasses.replace(instances[i], grasp_explicit=np.asarray(pose[3:15], np.float32))
+    env.targets, env.instances = jnp.asarray(targets, jnp.float32), instances
+
+    @jax.jit
+    def advance(state):
+        state = env.step(state, grasp_approach_action(env, state))
+        return state, state.done & (state.metrics["success"] > 0.5)
+
+    out = np.zeros((env.num_envs, seeds), bool)
+    for k in range(seeds):
+        state = jax.jit(env.reset)(jax.random.PRNGKey(k), 0)
+        ended = np.zeros(env.num_envs, bool)
+        for _ in range(steps):
+            state, success = advance(state)
+            out[:, k] |= np.asarray(success) & ~ended
+            ended |= np.asarray(state.done)
+            if ended.all():
+                break
+    return out
 
 
 def mean_quat(quats: np.ndarray) -> np.ndarray:
@@ -96,7 +133,8 @@ def main() -> None:
     env = eval_env(cfg, "all")
     stage = [s.lift_required for s in cfg.curriculum.stages].index(True)
     runs = [lifted_poses(env, stage, k, args.steps) for k in range(args.seeds)]
-    tips, quats, up, met, ids = (np.stack(x, axis=1) for x in zip(*runs, strict=True))  # [N, S, ...]
+    poses, up, met, ids = (np.stack(x, axis=1) for x in zip(*runs, strict=True))  # [N, S, ...]
+    tips, quats = poses[..., :3], poses[..., 6:10]
     assert (ids == ids[:, :1]).all(), "eval slots hold the same instance for every seed"
     targets = np.asarray(env.targets)
     t_p, t_r = cfg.reward.threshold_position, cfg.reward.threshold_rotation
@@ -147,6 +185,26 @@ def main() -> None:
     for c, v in sorted(per_category.items()):
         print(f"  {c}: {v[0]} / {v[1]} / {v[2]}")
     print(f"  all: {totals[0]} / {totals[1]} / {totals[2]}")
+
+    # the reach stage (on the table, the object standing) with the mean lifted pose as the target
+    lifted = {}
+    for i in range(env.num_envs):
+        if up[i].any():
+            p = poses[i][up[i]]
+            pose = p.mean(axis=0)
+            pose[6:10] = mean_quat(p[:, 6:10])
+            lifted[int(ids[i, 0])] = pose
+    ours = reach_with_lifted_targets(env, {}, args.seeds, args.steps)
+    moved = reach_with_lifted_targets(env, lifted, args.seeds, args.steps)
+    has = np.array([int(ids[i, 0]) in lifted for i in range(env.num_envs)])
+    print(
+        f"reach stage, the reference approach, of the attempts on the {has.sum()} instances with a lifted pose:"
+    )
+    print("category | attempts | r_T, the dataset's target | r_T, the mean lifted target")
+    for c in sorted({inst.category for inst in env.instances}):
+        rows = has & np.array([env.instances[ids[i, 0]].category == c for i in range(env.num_envs)])
+        print(f"{c} | {rows.sum() * args.seeds} | {ours[rows].sum()} | {moved[rows].sum()}")
+    print(f"all | {has.sum() * args.seeds} | {ours[has].sum()} | {moved[has].sum()}")
 
 
 if __name__ == "__main__":

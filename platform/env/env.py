@@ -391,19 +391,20 @@ class Env:
             best = max(best, abs(float(np.linalg.det(jac))))
         return best
 
-    def _hold_d_max(self, m: mujoco.MjModel) -> jnp.ndarray:
+    def _hold_d_max(self, m: mujoco.MjModel, finger: str = "middle") -> jnp.ndarray:
         """d_k_max of r_hold: hold-point clearance to the fingers at the open hand, where the
-        thumb-middle segments are longest (closing only brings the points closer to the fingers)."""
+        thumb-``finger`` segments are longest (closing only brings the points closer to the
+        fingers). r_hold uses the middle finger, as the paper does."""
         d = mujoco.MjData(m)
         d.qpos[:] = m.qpos0
         d.qpos[self.hand_qpos] = self.hand_ctrl_range[:, 0]
         mujoco.mj_kinematics(m, d)
         radius = self._finger_radius(m)
-        thumb, middle = FINGERS.index("thumb"), FINGERS.index("middle")
+        thumb, other = FINGERS.index("thumb"), FINGERS.index(finger)
         clear = R.hold_point_clearance(
             jnp.asarray(d.site_xpos[self.tip_sites[thumb]]),
-            jnp.asarray(d.site_xpos[self.tip_sites[middle]]),
-            jnp.asarray(d.site_xpos[self.mid_sites[middle]]),
+            jnp.asarray(d.site_xpos[self.tip_sites[other]]),
+            jnp.asarray(d.site_xpos[self.mid_sites[other]]),
             radius,
         )
         return jnp.maximum(clear, 1e-3)
