@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 from fcg.config import DatasetConfig
+from fcg.dataset_tools.manifest import MANIFEST, load_manifest
 from fcg.errors import DatasetError
 
 
@@ -49,9 +50,9 @@ def dataset_hash(root: str | Path) -> str:
     (meta.json, the visual mesh, source paths, the grip checks' summaries), so a re-bake that gives
     the same objects and grasps after an unrelated code change names the same dataset, and a
     dataset with its visual meshes removed (``make gpu-data``) is the same dataset."""
-    manifest = Path(root) / "manifest.json"
-    if not manifest.is_file():
+    if not (Path(root) / MANIFEST).is_file():
         return ""
+    manifest = load_manifest(Path(root))  # DatasetError naming the file: not JSON, another format
     try:
         content = {
             name: {
@@ -59,8 +60,10 @@ def dataset_hash(root: str | Path) -> str:
                 "split": entry["split"],
                 "artifacts": {f: entry["artifacts"][f] for f in CONTENT_ARTIFACTS if f in entry["artifacts"]},
             }
-            for name, entry in sorted(json.loads(manifest.read_text())["instances"].items())
+            for name, entry in sorted(manifest["instances"].items())
         }
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
-        raise DatasetError(f"{manifest}: not a dataset manifest ({exc!r}); bake the dataset again") from None
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise DatasetError(
+            f"{Path(root) / MANIFEST}: not a dataset manifest ({exc!r}); bake the dataset again"
+        ) from None
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]

@@ -94,7 +94,7 @@ def _run_trained_on(tmp_path, recorded_hash: str):
     ``recorded_hash``: (dataset folder, config, run)."""
     dataset = tmp_path / "data"
     dataset.mkdir()
-    (dataset / "manifest.json").write_text('{"instances": {}}')
+    (dataset / "manifest.json").write_text(json.dumps({"format": FORMAT, "instances": {}}))
     config = load_config("smoke", [f"dataset.root={dataset}"])
     run = Registry(tmp_path / "runs").create(config, name="p", extra_meta={"dataset_hash": recorded_hash})
     return dataset, config, run

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from fcg.config import load_config
-from fcg.env.math import point_to_frame, pose_in_frame, quat_distance, quat_mul
+from fcg.env.math import point_to_frame, pose_in_frame, quat_distance
 from fcg.env.scripted import grasp_approach_action, grasp_lift_action
 from fcg.env.starts import FINGERS
 from fcg.evaluate.evaluate import eval_env
@@ -44,13 +44,11 @@ def lifted_poses(env, stage: int, seed: int, steps: int) -> tuple[np.ndarray, ..
     height up, whether it got there (else NaN), whether the attempt met r_T (the env's own
     success), and the slot's instance."""
     index = env.tip_sites[FINGERS.index("index")]
-    site_quat = jnp.asarray(env.mj_model.site_quat[env.hand_site], jnp.float32)
     height = env.cfg.reward.lift_offset
 
     def local(d):
         obj_pos, obj_quat = d.xpos[:, env.object_body], d.xquat[:, env.object_body]
-        hand_pos = d.site_xpos[:, env.hand_site]
-        hand_quat = jax.vmap(quat_mul, (0, None))(d.xquat[:, env.hand_body], site_quat)
+        hand_pos, hand_quat = jax.vmap(env._hand_pose)(d)
         tip = jax.vmap(point_to_frame)(obj_pos, obj_quat, d.site_xpos[:, index])
         pos_o, quat_o = jax.vmap(pose_in_frame)(obj_pos, obj_quat, hand_pos, hand_quat)
         return jnp.concatenate([tip, pos_o, quat_o, d.qpos[:, env.hand_qpos]], axis=-1)
