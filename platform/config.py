@@ -281,6 +281,14 @@ class StageConfig(Section):
     )
     disabled_terms: list[str] = Field(default_factory=list)
     advance_success: float = Field(0.5, ge=0, le=1, description="every instance must reach this")
+    advance_instances: float = Field(
+        1.0,
+        gt=0,
+        le=1,
+        description="fraction of the instances that must reach advance_success (1: every one, the "
+        "paper's rule). Not the paper's: one instance the policy cannot learn in a stage holds the "
+        "whole curriculum there (GPU run 6: six hook-grasp mugs at 0 % in 44 M steps)",
+    )
     min_episodes_per_instance: int = Field(20, ge=1, description="statistics needed before advancing")
 
     @model_validator(mode="after")

@@ -21,12 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import jax
-import numpy as np
 import pytest
 
 from fcg.runs.metrics import read_metrics
 from fcg.runs.registry import Registry
-from fcg.train.checkpoint import list_checkpoints, load_checkpoint
+from fcg.train.checkpoint import list_checkpoints, load_checkpoint, read_meta
 
 ROOT = Path(__file__).resolve().parents[1]
 FCG = [str(ROOT / ".venv" / "bin" / "fcg")]
@@ -62,8 +61,7 @@ def check_checkpoints(folder: Path) -> list[int]:
     """Load every checkpoint (CRC of each member, metadata, declared shapes); their env steps."""
     steps = []
     for path in list_checkpoints(folder):
-        with np.load(path) as data:
-            meta = json.loads(data["__meta__"].tobytes().decode())
+        meta = read_meta(path)
         template = [jax.ShapeDtypeStruct(tuple(leaf["shape"]), leaf["dtype"]) for leaf in meta["leaves"]]
         _, loaded_meta = load_checkpoint(path, template)
         steps.append(int(loaded_meta["env_steps"]))
@@ -83,8 +81,7 @@ def newest_checkpoint_meta(folder: Path) -> dict | None:
     paths = list_checkpoints(folder)
     if not paths:
         return None
-    with np.load(paths[-1]) as data:
-        return json.loads(data["__meta__"].tobytes().decode())
+    return read_meta(paths[-1])
 
 
 @dataclass

@@ -78,6 +78,7 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     # the curriculum advanced exactly once in the split run's record too
     events = [r for r in split.metrics() if r.get("event") == "curriculum_advance"]
     assert len(events) == 1
+    assert events[0]["curriculum/advanced_without"] == []  # the paper's rule: no instance left behind
     assert len(list_checkpoints(split.checkpoints)) <= config.logging.keep_checkpoints
     # the policy that passed the stage is kept apart from the rotation, at the advance's step
     for run in (whole, split):

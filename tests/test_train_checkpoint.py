@@ -1,17 +1,21 @@
 """Checkpoints: round trip, torn files detected and named, fallback to the previous one."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from fcg.config import PPOConfig
+from fcg.runs.export import strip_optimiser
 from fcg.train import ppo
 from fcg.train.checkpoint import (
     CheckpointError,
     list_checkpoints,
     load_checkpoint,
     load_latest,
+    read_meta,
     save_checkpoint,
 )
 
@@ -80,3 +84,33 @@ def test_wrong_network_is_a_clear_error(tmp_path):
 def test_no_checkpoints(tmp_path):
     with pytest.raises(CheckpointError, match="no checkpoints"):
         load_latest(tmp_path, _state(0))
+
+
+@pytest.mark.parametrize(
+    ("meta_bytes", "fault"),
+    [
+        (None, "no __meta__ entry"),
+        (b"\xff\xfe", "corrupt metadata"),
+        (b"{not json", "corrupt metadata"),
+        (b"[1, 2]", "not an object"),
+        (json.dumps({"format_version": 99, "env_steps": 32}).encode(), "format version 99"),
+    ],
+)
+def test_bad_metadata_is_named_by_every_reader(tmp_path, meta_bytes, fault):
+    """load_checkpoint, read_meta and the export's strip_optimiser share one decoder: each names
+    the file and the fault (read_meta reads the meta alone, so it does not check the version)."""
+    good = save_checkpoint(tmp_path, _state(1), _meta(32), keep=1)
+    with np.load(good) as data:
+        arrays = {k: data[k] for k in data.files if k != "__meta__"}
+    if meta_bytes is not None:
+        arrays["__meta__"] = np.frombuffer(meta_bytes, dtype=np.uint8)
+    bad = tmp_path / "ckpt-000000000064.npz"
+    np.savez(bad, **arrays)
+    readers = [lambda: load_checkpoint(bad, _state(0)), lambda: strip_optimiser(bad, tmp_path / "out.npz")]
+    if "format version" not in fault:
+        readers.append(lambda: read_meta(bad))
+    for read in readers:
+        with pytest.raises(CheckpointError, match=fault) as caught:
+            read()
+        assert bad.name in str(caught.value)
+    assert not (tmp_path / "out.npz").exists()

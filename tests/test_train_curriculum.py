@@ -62,3 +62,24 @@ def test_disabled_curriculum_starts_at_full_difficulty_and_state_round_trips():
     assert b.stage == a.stage and np.array_equal(b.window_counts(), a.window_counts())
     with pytest.raises(ValueError, match="instances"):
         CurriculumScheduler(_config(), num_instances=3).load_state_dict(a.state_dict())
+
+
+def test_advance_instances_lets_a_fraction_pass_and_names_the_rest():
+    """advance_instances < 1 (not the paper's rule): the stage passes once that fraction of the
+    instances is at the threshold; the instances left behind are kept for the advance's log line."""
+    stages = [
+        StageConfig(name="near", placement="near", advance_success=0.5, min_episodes_per_instance=10,
+                    advance_instances=0.75),
+        StageConfig(name="full", placement="full"),
+    ]  # fmt: skip
+    s = CurriculumScheduler(CurriculumConfig(stages=stages, window_episodes=20), num_instances=4)
+    # two of four at the threshold (50 %): below 0.75
+    assert not s.record(np.array([10, 10, 10, 10]), np.array([10, 5, 0, 4]))
+    # the fourth gets there, the third stays at 0 %: three of four pass; every instance still
+    # needs its min_episodes_per_instance episodes, also the one left behind
+    assert s.record(np.array([10, 10, 10, 10]), np.array([10, 5, 0, 10]))
+    assert s.stage == 1 and s.advanced_without == [2]
+    s = CurriculumScheduler(CurriculumConfig(stages=stages, window_episodes=20), num_instances=4)
+    assert not s.record(np.array([10, 10, 0, 10]), np.array([10, 10, 0, 10]))  # instance 2 unseen
+    with pytest.raises(ValueError, match="advance_instances"):
+        StageConfig(name="x", placement="near", advance_instances=0)

@@ -25,6 +25,7 @@ import pytest
 from fcg.cli import main
 from fcg.config import to_yaml
 from fcg.errors import ConfigError
+from fcg.train.checkpoint import read_checkpoint
 from fcg.train.devices import local_mesh
 
 WORKER = Path(__file__).with_name("multidevice_worker.py")
@@ -61,9 +62,8 @@ def _run_worker(tmp_path, preset, sets, runs, host_devices=2, timeout=600, confi
 
 
 def _state(checkpoint):
-    with np.load(checkpoint) as data:
-        meta = json.loads(data["__meta__"].tobytes().decode())
-        return {leaf["path"]: data[f"leaf_{i:05d}"] for i, leaf in enumerate(meta["leaves"])}, meta
+    arrays, meta = read_checkpoint(checkpoint)
+    return {leaf["path"]: arrays[f"leaf_{i:05d}"] for i, leaf in enumerate(meta["leaves"])}, meta
 
 
 def _scaled_deviations(state_a, state_b):

@@ -51,6 +51,7 @@ from fcg.errors import DatasetError, FcgError
 from fcg.robot import hand, kinematics
 
 PLACEMENTS = ("near", "far", "full", "upright")
+ACTION_SIZE = 11  # hand position (3) and rotation (3) displacements, 5 actuated hand joints (SPEC "Robot")
 FAR_OFFSET = (0.10, 0.20)  # m: stage "far", uniform (the near start is env.init.near_offset)
 DROP_CLEARANCE = 0.002  # m: objects start this far above the table
 ARM_BANK_SIZE = 4096  # random arm poses with the hand above the table, drawn by full-stage resets
@@ -226,8 +227,8 @@ class Env:
         self.j_max = 0.15 * self._max_jacobian_det(self.mj_model)
         self.hold_d_max = self._hold_d_max(self.mj_model)
         self.obs_size = O.obs_size(self.representation, len(CATEGORIES))
-        self.privileged_obs_size = self.obs_size + 8
-        self.action_size = 11
+        self.privileged_obs_size = O.privileged_obs_size(self.representation, len(CATEGORIES))
+        self.action_size = ACTION_SIZE
         self._data0 = mjx.make_data(self.mj_model)
 
     # ---------------------------------------------------------------- model bookkeeping

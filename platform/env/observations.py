@@ -62,6 +62,15 @@ def obs_size(representation: str, num_categories: int = 3) -> int:
     return sum(size for _, size in layout(representation, num_categories))
 
 
+# the critic's inputs beyond the clean obs (Env._observe): object velocity (6), mass, clearance
+PRIVILEGED_EXTRA = 8
+
+
+def privileged_obs_size(representation: str, num_categories: int = 3) -> int:
+    """Size of the critic's (asymmetric) observation: the noise-free obs and ``PRIVILEGED_EXTRA``."""
+    return obs_size(representation, num_categories) + PRIVILEGED_EXTRA
+
+
 def assemble(x: ObsInputs) -> jnp.ndarray:
     """Concatenate in :func:`layout` order (no noise)."""
     hand_pos_obj, hand_quat_obj = pose_in_frame(x.obj_pos, x.obj_quat, x.hand_pos, x.hand_quat)

@@ -23,7 +23,7 @@ from fcg.dataset_tools.manifest import load_manifest
 from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import DatasetError, RunError
 from fcg.runs.registry import Registry, Run, now_iso
-from fcg.train.checkpoint import CheckpointError, list_checkpoints
+from fcg.train.checkpoint import list_checkpoints, read_checkpoint
 from fcg.utils.atomic import atomic_open
 
 OPTIMISER_LEAF = ".opt_state"  # leaf paths of TrainState.opt_state start with this (ppo.TrainState)
@@ -32,12 +32,7 @@ OPTIMISER_LEAF = ".opt_state"  # leaf paths of TrainState.opt_state start with t
 def strip_optimiser(source: Path, target: Path) -> dict:
     """Copy checkpoint ``source`` to ``target`` with every floating optimiser leaf zeroed, compressed;
     returns its meta. The leaf list, shapes and dtypes stay, so ``load_checkpoint`` reads it."""
-    try:
-        with np.load(source, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-        meta = json.loads(arrays["__meta__"].tobytes().decode())
-    except (OSError, ValueError, KeyError, EOFError) as exc:
-        raise CheckpointError(f"{source}: unreadable checkpoint ({exc})") from None
+    arrays, meta = read_checkpoint(source)
     for i, leaf in enumerate(meta["leaves"]):
         key = f"leaf_{i:05d}"
         if leaf["path"].startswith(OPTIMISER_LEAF) and np.issubdtype(arrays[key].dtype, np.floating):

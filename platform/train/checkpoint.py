@@ -79,27 +79,42 @@ def save_checkpoint(folder: str | Path, state: Any, meta: dict[str, Any], keep: 
     return path
 
 
-def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
-    """The state (with ``template``'s tree structure, shapes and dtypes; ``template`` may be a
-    ``jax.eval_shape`` result) and meta of one file; CheckpointError names the file and the fault."""
+def read_checkpoint(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Every leaf array of one file (reading each member verifies its CRC) and its meta, of this
+    format version; CheckpointError names the file and the fault."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}  # reading every member verifies its CRC
+            arrays = {k: data[k] for k in data.files}
     except FileNotFoundError:
         raise CheckpointError(f"{path}: no such checkpoint") from None
     except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
         raise CheckpointError(f"{path}: corrupt or partial checkpoint ({exc})") from None
-    if "__meta__" not in arrays:
-        raise CheckpointError(f"{path}: not a checkpoint (no __meta__ entry)")
-    try:
-        meta = json.loads(arrays.pop("__meta__").tobytes().decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path}: corrupt metadata ({exc})") from None
+    meta = _decode_meta(path, arrays.pop("__meta__", None))
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{path}: format version {meta.get('format_version')}, expected {FORMAT_VERSION}"
         )
+    return arrays, meta
+
+
+def _decode_meta(path: Path, raw: np.ndarray | None) -> dict[str, Any]:
+    if raw is None:
+        raise CheckpointError(f"{path}: not a checkpoint (no __meta__ entry)")
+    try:
+        meta = json.loads(raw.tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{path}: corrupt metadata ({exc})") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: corrupt metadata (a JSON {type(meta).__name__}, not an object)")
+    return meta
+
+
+def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
+    """The state (with ``template``'s tree structure, shapes and dtypes; ``template`` may be a
+    ``jax.eval_shape`` result) and meta of one file; CheckpointError names the file and the fault."""
+    path = Path(path)
+    arrays, meta = read_checkpoint(path)
     template_leaves, treedef = jax.tree_util.tree_flatten(template)
     paths = _leaf_paths(template)
     if len(arrays) != len(template_leaves):
@@ -142,11 +157,13 @@ def load_latest(
 
 def read_meta(path: str | Path) -> dict[str, Any]:
     """A checkpoint's ``__meta__`` alone (no leaf is read)."""
+    path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            return json.loads(data["__meta__"].tobytes().decode())
+            raw = data["__meta__"] if "__meta__" in data.files else None
     except (FileNotFoundError, zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
+    return _decode_meta(path, raw)
 
 
 def check_fits(

@@ -1,16 +1,20 @@
-"""Curriculum scheduler: advance a stage once every object instance succeeds often enough.
+"""Curriculum scheduler: advance a stage once every object instance (or a given fraction of them)
+succeeds often enough.
 
 The statistic of an instance is its success rate over its most recent episodes: the newest
 per-update counts are summed until they cover at least ``window_episodes`` episodes (whole
 updates, so the window may hold a few more). A stage is passed when every instance has at least
-``min_episodes_per_instance`` episodes in its window and a rate >= ``advance_success`` (paper:
-50 % for each object). The window restarts after each advance, so the next stage is judged on
-its own episodes. The whole scheduler state (stage and windows) goes into the checkpoint, so a
-resumed run advances exactly when the uninterrupted one would on the same episodes.
+``min_episodes_per_instance`` episodes in its window and, for at least ``advance_instances`` of
+the instances (paper: all), a rate >= ``advance_success`` (paper: 50 % for each object); the
+instances still below at an advance are kept in ``advanced_without``. The window restarts after
+each advance, so the next stage is judged on its own episodes. The whole scheduler state (stage
+and windows) goes into the checkpoint, so a resumed run advances exactly when the uninterrupted
+one would on the same episodes.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from typing import Any
 
@@ -27,6 +31,7 @@ class CurriculumScheduler:
         # without a curriculum, training runs at full difficulty from the start (the paper's ablation)
         self.stage = 0 if config.enabled else self.num_stages - 1
         self._windows: list[deque[tuple[int, int]]] = [deque() for _ in range(num_instances)]
+        self.advanced_without: list[int] = []  # instances below the threshold at the last advance
 
     @property
     def stage_config(self):
@@ -48,15 +53,21 @@ class CurriculumScheduler:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(episodes > 0, successes / np.maximum(episodes, 1), np.nan)
 
+    def below(self) -> np.ndarray:
+        """Indices of the instances whose window rate is under the stage's ``advance_success``."""
+        episodes, successes = self.window_counts()
+        return np.flatnonzero(successes < self.stage_config.advance_success * episodes)
+
     def ready(self) -> bool:
         """Would the current stage be passed on the current windows?"""
         if self.is_last or not self.config.enabled:
             return False
-        episodes, successes = self.window_counts()
+        episodes, _ = self.window_counts()
         stage = self.stage_config
         if np.any(episodes < stage.min_episodes_per_instance):
             return False
-        return bool(np.all(successes >= stage.advance_success * episodes))
+        passing = self.num_instances - len(self.below())
+        return passing >= math.ceil(stage.advance_instances * self.num_instances - 1e-9)
 
     def record(self, episodes: np.ndarray, successes: np.ndarray) -> bool:
         """Add one update's per-instance episode and success counts; True if the stage advanced."""
@@ -72,6 +83,7 @@ class CurriculumScheduler:
             while len(window) > 1 and sum(x for x, _ in window) - window[0][0] >= limit:
                 window.popleft()
         if self.ready():
+            self.advanced_without = [int(i) for i in self.below()]
             self.stage += 1
             self._windows = [deque() for _ in range(self.num_instances)]
             return True

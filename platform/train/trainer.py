@@ -308,15 +308,22 @@ def train(
                 env_steps = update * steps_per_update
                 wall = wall_offset + time.monotonic() - t_start
                 if scheduler.record(stats["instance_episodes"], stats["instance_successes"]):
+                    behind = [instance_names(env)[i] for i in scheduler.advanced_without]
                     writer.log(
                         env_steps,
                         {"event": "curriculum_advance", "curriculum/stage": scheduler.stage,
-                         "curriculum/stage_name": scheduler.stage_config.name},
+                         "curriculum/stage_name": scheduler.stage_config.name,
+                         "curriculum/advanced_without": behind},
                         wall,
                     )  # fmt: skip
                     progress.console.print(
                         f"curriculum: stage {scheduler.stage - 1} -> {scheduler.stage} "
                         f"({scheduler.stage_config.name}) at {env_steps:,} env steps"
+                        + (
+                            f", {len(behind)} instances below the threshold: {', '.join(behind)}"
+                            if behind
+                            else ""
+                        )
                     )
                     carry = placement.put_carry(ppo.set_stage(carry, scheduler.stage))
                     # the policy that passed the stage, kept whatever logging.keep_checkpoints says
