@@ -183,6 +183,22 @@ def summarize(
     return out
 
 
+class _Stopwatch:
+    """Named laps of wall time, in seconds (``str``: ``env 9.1 s, state 2.0 s, ...``)."""
+
+    def __init__(self):
+        self.laps: dict[str, float] = {}
+        self._last = time.monotonic()
+
+    def lap(self, name: str) -> None:
+        now = time.monotonic()
+        self.laps[name] = round(now - self._last, 2)
+        self._last = now
+
+    def __str__(self) -> str:
+        return ", ".join(f"{name} {seconds:.1f} s" for name, seconds in self.laps.items())
+
+
 @dataclass
 class TrainResult:
     env_steps: int
@@ -228,7 +244,9 @@ def train(
             raise
         raise ConfigError(f"{exc} (all local devices by default: choose a count with --devices)") from None
     xla_cache = enable_compilation_cache(run.path.parent)
+    startup = _Stopwatch()  # where a process's time goes before the first update (GPU calls' figure)
     env = make_env(config, "train")
+    startup.lap("env")
     data_root = dataset_root(config.dataset)
     data_hash = dataset_hash(data_root) if config.env.kind == "mjx" else None
     trained_on = run.meta().get("dataset_hash")
@@ -268,7 +286,9 @@ def train(
             f"resumed from {checkpoint_path.name}: update {update}/{total_updates}, "
             f"{int(meta['env_steps']):,} env steps, stage {scheduler.stage}"
         )
-    carry = placement.start_carry(env, k_env, scheduler.stage)
+    startup.lap("state")  # the dataset hash, the network init and, resuming, the checkpoint
+    carry = jax.block_until_ready(placement.start_carry(env, k_env, scheduler.stage))
+    startup.lap("first reset")
     update_fn = placement.jit_update(env, cfg, config.env.privileged_critic)
     shared = placement.put_state(env.shared_arrays())
 
@@ -287,6 +307,9 @@ def train(
         update_fn = exported.warm_update(
             update_fn, (state, carry, shared), xla_cache / "exported", key, console.print
         )
+    startup.lap("update trace or load")
+    console.print(f"startup: {startup}")
+    run.update_meta(startup_s=startup.laps)
     last_checkpoint_time = t_start
     window = _Window(env.num_instances)
     last_metrics: dict[str, float] = {}
