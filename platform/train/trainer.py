@@ -184,7 +184,7 @@ def summarize(
 
 
 class _Stopwatch:
-    """Named laps of wall time, in seconds (``str``: ``env 9.1 s, state 2.0 s, ...``)."""
+    """Named laps of wall time, in seconds (``str``: ``env 5.2 s, state 2.0 s, ...``)."""
 
     def __init__(self):
         self.laps: dict[str, float] = {}
