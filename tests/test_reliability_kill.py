@@ -298,7 +298,9 @@ def test_twenty_kills_of_a_real_env_run_then_resume_to_the_end(tmp_path, smoke_d
     print(f"seed {seed}")
     # 48,000 steps (3,000 updates): enough that no process before the last reaches the end. With 6,400
     # the 20th process once resumed at update 391/400 and finished before its kill (13 Dec, ~190
-    # steps/s); with 16,000 it resumed at 831/1,000 and finished (14 Dec, 252 steps/s). The last
-    # process then trains ~35 k steps more (2-3 min).
-    log = kill_and_resume(tmp_path, moments[:20], 48_000, seed=seed, task=task)
+    # steps/s); with 16,000 it resumed at 831/1,000 and finished (14 Dec, 252 steps/s); with 48,000
+    # one resumed at update 2,682/3,000 and finished (22 Dec, ~280 steps/s: resumed processes no
+    # longer trace their update, so each trains longer before its kill). 96,000 (6,000 updates)
+    # doubles that margin; the last process then trains ~50 k steps more (~3 min).
+    log = kill_and_resume(tmp_path, moments[:20], 96_000, seed=seed, task=task)
     _report(log, tmp_path)
