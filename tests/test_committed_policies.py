@@ -3,15 +3,15 @@ checkpoint fits the network that config builds (what `fcg eval` and `fcg view` o
 A change to the config schema, the network or the observation that would strand them fails here."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
-import jax
 import pytest
 
 from fcg.env.env import ACTION_SIZE
 from fcg.env.observations import obs_size, privileged_obs_size
+from fcg.evaluate.evaluate import load_policy_state
 from fcg.runs.registry import Registry
-from fcg.train import ppo
-from fcg.train.checkpoint import list_checkpoints, load_checkpoint
+from fcg.train.checkpoint import list_checkpoints
 
 RUNS = Path(__file__).resolve().parents[1] / "runs"
 COMMITTED = sorted(p.parent.name for p in RUNS.glob("*/config.yaml"))
@@ -28,11 +28,10 @@ def test_committed_policy_loads(run_id):
     config = run.config()
     (checkpoint,) = list_checkpoints(run.checkpoints)  # an export holds exactly one
     rep = config.env.representation
-    template = jax.eval_shape(
-        lambda: ppo.init_train_state(
-            jax.random.PRNGKey(0), obs_size(rep), privileged_obs_size(rep), ACTION_SIZE, config.ppo
-        )
+    # eval's own loader, given the env's sizes without building the env (no baked dataset needed)
+    sizes = SimpleNamespace(
+        obs_size=obs_size(rep), privileged_obs_size=privileged_obs_size(rep), action_size=ACTION_SIZE
     )
-    _, meta = load_checkpoint(checkpoint, template)
+    _, meta = load_policy_state(config, sizes, checkpoint)
     assert meta["optimiser_state"] == "dropped by fcg runs export"
     assert run.meta()["name"] and run.meta().get("dataset_hash"), run.path

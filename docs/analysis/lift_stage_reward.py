@@ -43,12 +43,12 @@ def hold_sdf(env, state, finger: str) -> np.ndarray:
     return np.asarray(jax.vmap(lambda i, p: sdf_query(env.sdf, i, p))(state.info["instance_id"], local))
 
 
-def rollout(env, step, state, policy, steps: int, finger: str) -> dict[str, np.ndarray]:
+def rollout(env, step, state, policy, steps: int, finger: str, d_max) -> dict[str, np.ndarray]:
     """Per slot: each reward term's summed contribution until the slot's first episode ends, the
     step it ended on (-1: it did not), the object's highest clearance over the table, the
     deepest hold point seen (m inside the object) and, per rho of ``RHOS``, r_hold's mean per
-    step (unscaled), both for the hold points between the thumb and ``finger``."""
-    d_max = env._hold_d_max(env.mj_model, finger)
+    step (unscaled), both for the hold points between the thumb and ``finger`` (``d_max``: their
+    d_k_max)."""
     sums = {k: np.zeros(env.num_envs) for k in state.metrics if k.startswith("reward/")}
     ended = np.full(env.num_envs, -1)
     clearance = np.full(env.num_envs, -np.inf)
@@ -118,7 +118,7 @@ def main() -> None:
     ]
     print(" | ".join(header))
     for name, policy in policies.items():
-        out = rollout(env, step, state, policy, args.steps, args.finger)
+        out = rollout(env, step, state, policy, args.steps, args.finger, d_max)
         for category in sorted(set(categories)):
             rows = categories == category
             sums = [float(np.mean(out[t][rows])) for t in terms]

@@ -55,11 +55,12 @@ def play(
     return env, jax.tree.map(np.asarray, episode(jax.random.PRNGKey(5)))
 
 
-def report(env, trace, pos=0.01, rot=0.15, joints=0.1) -> None:
+def report(env, trace) -> None:
     m, inst, done = trace["m"], trace["inst"][0], trace["done"]
     first = np.cumsum(done, 0) - done == 0  # the steps of each env's first episode
     dp, dr, dj, tilt = m["dist/pos"], m["dist/rot"], m["dist/joints"], m["dist/tilt"]
-    reach = (dp < pos) & (dr < rot) & (dj < joints) & first
+    t = env.cfg.reward  # the pre-grasp's thresholds (r_T's)
+    reach = (dp < t.threshold_position) & (dr < t.threshold_rotation) & (dj < t.threshold_joints) & first
     for k, inst_k in enumerate(env.instances):
         cols = np.flatnonzero(inst == k)
         if len(cols) == 0:
