@@ -1,5 +1,7 @@
 """``fcg.env.make_env``: the trainer's entry point builds the MJX env over a baked dataset split."""
 
+import jax
+import numpy as np
 import pytest
 
 from fcg.config import load_config
@@ -19,6 +21,11 @@ def test_make_env_builds_the_robot_env_over_the_split(config):
     assert env.obs_size == 57  # explicit representation (SPEC.md)
     assert sorted(i.category for i in env.instances) == ["drill", "mug", "spray_bottle"]
     assert env.episode_steps == config.env.episode_steps and env.mode == "train"
+    # built on the host, then every array on the default device, uncommitted (as eager ops make
+    # them), and MJX's static NumPy model fields left NumPy
+    arrays = [x for v in vars(env).values() for x in jax.tree.leaves(v) if isinstance(x, jax.Array)]
+    assert len(arrays) > 100 and env.model.geom_type.__class__ is np.ndarray
+    assert all(x.devices() == {jax.devices()[0]} and not x.committed for x in arrays)
 
 
 def test_make_env_eval_mode_uses_the_eval_split_and_step_limit(config):

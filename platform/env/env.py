@@ -184,6 +184,23 @@ def _apply_physics_options(spec: mujoco.MjSpec, cfg: Config) -> None:
 START_SIDES = ("upright", "left side", "right side")  # a 'full' placement's object rolls (info['init_side'])
 
 
+def _host_device():
+    """The CPU device, where the env is built; the default device where no CPU backend is loaded
+    (``JAX_PLATFORMS`` without ``cpu``)."""
+    try:
+        return jax.devices("cpu")[0]
+    except RuntimeError:
+        return jax.devices()[0]
+
+
+def _on_default_device(attributes: dict) -> dict:
+    """The attributes that hold JAX arrays (alone or in pytrees such as the MJX model), each array
+    copied to the default device uncommitted, as an eager op there would have made it; NumPy leaves
+    (MJX's static model fields) stay as they are."""
+    moved = {k: v for k, v in attributes.items() if any(isinstance(x, jax.Array) for x in jax.tree.leaves(v))}
+    return jax.tree.map(lambda x: jax.device_put(np.asarray(x)) if isinstance(x, jax.Array) else x, moved)
+
+
 class Env:
     """The batched env over ``instances`` (all share K hulls of V vertices).
 
@@ -210,6 +227,20 @@ class Env:
         self.num_envs = int(num_envs)
         self.representation = config.env.representation
         self.instances = list(instances)
+        with jax.default_device(_host_device()):
+            self._build(config, instances, scene_fn)
+        self.__dict__.update(_on_default_device(self.__dict__))
+        if mode == "eval":
+            self.initial_stage = self.num_stages - 1
+        self.obs_size = O.obs_size(self.representation, len(CATEGORIES))
+        self.privileged_obs_size = O.privileged_obs_size(self.representation, len(CATEGORIES))
+        self.action_size = ACTION_SIZE
+
+    def _build(self, config: Config, instances: list[Instance], scene_fn) -> None:
+        """The scene, the stacked instance models and every precomputed array, built on the host
+        (``__init__``): its ~160 small eager ops (``mjx.put_model`` per instance, the stacking,
+        the starts' kinematics) are a compile each, which a GPU does one by one (the env build took
+        18.9 s of a resumed H100 call; docs/performance.md "Session 20")."""
         names = [f"{i.category}/{i.name}" for i in instances]
         models = []
         for inst in instances:
@@ -222,13 +253,8 @@ class Env:
         self._instance_arrays(instances)
         self._stage_arrays(config)
         self._start_arrays(self.mj_model)
-        if mode == "eval":
-            self.initial_stage = self.num_stages - 1
         self.j_max = 0.15 * self._max_jacobian_det(self.mj_model)
         self.hold_d_max = self._hold_d_max(self.mj_model)
-        self.obs_size = O.obs_size(self.representation, len(CATEGORIES))
-        self.privileged_obs_size = O.privileged_obs_size(self.representation, len(CATEGORIES))
-        self.action_size = ACTION_SIZE
         self._data0 = mjx.make_data(self.mj_model)
 
     # ---------------------------------------------------------------- model bookkeeping
