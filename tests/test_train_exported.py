@@ -117,3 +117,29 @@ def test_a_resumed_run_loads_the_update_its_first_process_exported(tmp_path):
     result = train(run, config, resume=True, stop_after_updates=2, console=second, show_progress=False)
     assert "exported to" in first.export_text() and "not traced" in second.export_text()
     assert result.updates == 4
+
+
+def test_the_first_reset_of_a_later_stage_is_the_same_program(monkeypatch):
+    """The stage is an argument of the jitted reset: a resume after a curriculum advance finds the
+    reset that the first process compiled in the persistent cache (a constant stage made another
+    program, compiled again: 18 s of an H100 call)."""
+    config = load_config("toy", ["ppo.num_envs=16", "ppo.rollout_steps=4"])
+    env = make_env(config, "train")
+    placement = Placement(local_mesh(1), config.ppo.num_envs)
+    programs: list[str] = []
+    jit = jax.jit
+
+    def recording_jit(fn, **kwargs):
+        jitted = jit(fn, **kwargs)
+
+        def call(*args):
+            programs.append(jitted.lower(*args).as_text())
+            return jitted(*args)
+
+        return call
+
+    monkeypatch.setattr(jax, "jit", recording_jit)
+    first = placement.start_carry(env, jax.random.PRNGKey(1), 0)
+    later = placement.start_carry(env, jax.random.PRNGKey(1), 1)
+    assert len(programs) == 2 and programs[0] == programs[1]
+    assert int(first.env_state.info["stage"][0]) == 0 and int(later.env_state.info["stage"][0]) == 1

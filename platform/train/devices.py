@@ -25,6 +25,7 @@ import os
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -129,15 +130,17 @@ class Placement:
         return jax.tree.map(jax.numpy.asarray, state)
 
     def start_carry(self, env, key: jax.Array, stage: int):
-        """The first episodes' carry (the env's shared arrays an argument, as in :meth:`jit_update`)."""
-        start = lambda k, shared: ppo.start_carry(env.with_shared(shared), k, stage)  # noqa: E731
-        shared = env.shared_arrays()
+        """The first episodes' carry (the env's shared arrays an argument, as in :meth:`jit_update`;
+        the stage one too, so that a resume in a later stage loads the same compiled reset: a
+        constant stage compiled it again, 18 s of an H100 call after an advance)."""
+        start = lambda k, shared, s: ppo.start_carry(env.with_shared(shared), k, s)  # noqa: E731
+        shared, stage = env.shared_arrays(), jnp.int32(stage)
         if not self.sharded:
-            return jax.jit(start)(key, shared)
+            return jax.jit(start)(key, shared, stage)
         self.carry_sharding = env_batch_shardings(
-            jax.eval_shape(start, key, shared), self.mesh, self.num_envs
+            jax.eval_shape(start, key, shared, stage), self.mesh, self.num_envs
         )
-        return jax.jit(start, out_shardings=self.carry_sharding)(key, shared)
+        return jax.jit(start, out_shardings=self.carry_sharding)(key, shared, stage)
 
     def put_carry(self, carry):
         """Back to the carry's shardings after a host-side edit (``ppo.set_stage``)."""

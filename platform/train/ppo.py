@@ -486,7 +486,7 @@ def make_update(env, cfg: PPOConfig, privileged_critic: bool = True, layout=None
     return update
 
 
-def start_carry(env, rng: jax.Array, stage: int) -> RolloutCarry:
+def start_carry(env, rng: jax.Array, stage: int | jax.Array) -> RolloutCarry:
     state = env.reset(rng, stage)
     zeros = jnp.zeros(state.reward.shape, jnp.float32)
     return RolloutCarry(
