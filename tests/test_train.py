@@ -81,7 +81,8 @@ def test_split_run_ends_where_an_unsplit_one_does(tmp_path):
     assert events[0]["curriculum/advanced_without"] == []  # the paper's rule: no instance left behind
     # where the last process's start went, for the GPU calls' logs (docs/training.md "Startup")
     laps = split.meta()["startup_s"]
-    assert list(laps) == ["env", "state", "first reset", "update trace or load"] and min(laps.values()) >= 0
+    assert list(laps) == ["env", "state", "first reset", "update trace or load", "first update"]
+    assert min(laps.values()) >= 0
     assert len(list_checkpoints(split.checkpoints)) <= config.logging.keep_checkpoints
     # the policy that passed the stage is kept apart from the rotation, at the advance's step
     for run in (whole, split):

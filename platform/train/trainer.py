@@ -327,6 +327,10 @@ def train(
                 stats = jax.device_get(stats)
                 update += 1
                 updates_this_process += 1
+                if updates_this_process == 1:  # its compile or the compiled program's load, and one update
+                    startup.lap("first update")
+                    progress.console.print(f"first update: {startup.laps['first update']:.1f} s")
+                    run.update_meta(startup_s=startup.laps)
                 window.add(stats)
                 env_steps = update * steps_per_update
                 wall = wall_offset + time.monotonic() - t_start
