@@ -56,6 +56,9 @@ fi
 # size counts, not du's: the ~1,100 files of XLA's autotune cache take 4.5 MB of disk blocks and
 # 45 kB packed (session 17), and the compiled entries are compressed already.
 if [ -d /tmp/fcgh/jax-cache ]; then
+  # only this run's exported update goes back: a fork's source left its own (1.8 MB) behind
+  USED=$(grep -oE "exported/[0-9a-f]+[.]jaxexport" $OUT/train.log 2>/dev/null | tail -1)
+  [ -n "$USED" ] && find /tmp/fcgh/jax-cache/exported -name '*.jaxexport' ! -path "*/$USED" -print -delete
   tar -czf /tmp/jax-cache.tgz -C /tmp/fcgh jax-cache
   BYTES=$(stat -c %s /tmp/jax-cache.tgz)
   echo "jax cache: $(du -sh /tmp/fcgh/jax-cache | cut -f1) on disk, $BYTES bytes packed"
