@@ -240,6 +240,11 @@ class RewardConfig(Section):
     threshold_rotation: float = Field(0.15, gt=0, description="T_r, rad")
     threshold_joints: float = Field(0.1, gt=0, description="T_j, rad")
     lift_offset: float = Field(0.15, gt=0, description="z_offset of r_lift and r_T, m")
+    orient_reference: Literal["base", "hand"] = Field(
+        "base",
+        description="r_orient's nominal yaw: object x away from the robot base, turned as at the nominal "
+        "start (base), or away from the hand, turned so that D_or is 0 at the target grasp (hand)",
+    )
 
     @field_validator("scales")
     @classmethod

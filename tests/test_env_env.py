@@ -325,3 +325,16 @@ def test_the_sdf_bank_enters_a_jitted_function_as_an_argument():
     sdf_columns = slice(32, 42)  # after h (19), object pose (7) and bounding box (6)
     delta = reset(moved).obs[:, sdf_columns] - reset(shared).obs[:, sdf_columns]
     np.testing.assert_allclose(np.asarray(delta), 0.01, atol=1e-5)
+
+
+def test_orient_reference_picks_the_nominal_yaw_offset():
+    """r_orient's nominal yaw offset: the nominal start's around the base (the default), the
+    grasp-facing one around the hand (``reward.orient_reference=hand``; tests/test_env_rewards.py)."""
+    from fcg.env import rewards as R
+
+    base = Env(load_config("smoke"), _instances(), 2, scene_fn=build_scene)
+    hand = Env(load_config("smoke", ["reward.orient_reference=hand"]), _instances(), 2, scene_fn=build_scene)
+    assert not base.orient_from_hand and hand.orient_from_hand
+    np.testing.assert_allclose(np.asarray(base.orient_yaw_offset), base.nominal.yaw_offset, atol=1e-6)
+    expected = np.asarray(R.grasp_facing_offset(hand.targets[:, :3]))
+    np.testing.assert_allclose(np.asarray(hand.orient_yaw_offset), expected, atol=1e-6)

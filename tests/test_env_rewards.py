@@ -22,6 +22,26 @@ def test_differential_terms_hand_computed():
     assert float(R.r_orient(0.1, 0.2)) == pytest.approx(-0.1 / np.pi)
 
 
+def test_nominal_yaw_around_the_base_and_around_the_hand():
+    from fcg.env.math import quat_distance, quat_rotate, yaw_quat
+
+    # around the base: object at (1, 1) seen from the origin points 45 deg, plus the offset
+    assert float(R.nominal_yaw(jnp.array([1.0, 1.0]), jnp.zeros(2), 0.1)) == pytest.approx(np.pi / 4 + 0.1)
+    # around the hand with the grasp-facing offset: D_or is 0 with the hand at the grasp, any yaw
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        grasp = jnp.asarray(rng.uniform(-0.15, 0.15, 3), jnp.float32)  # hand position, object frame
+        yaw, obj = rng.uniform(-np.pi, np.pi), jnp.asarray(rng.uniform(-0.5, 0.5, 3), jnp.float32)
+        hand = obj + quat_rotate(yaw_quat(jnp.float32(yaw)), grasp)
+        nominal = R.nominal_yaw(obj[:2], hand[:2], R.grasp_facing_offset(grasp))
+        assert float(quat_distance(yaw_quat(jnp.float32(yaw)), yaw_quat(nominal))) < 1e-3
+    # and it grows as the hand goes round the object away from the grasp's side: a quarter turn
+    grasp = jnp.array([-0.1, 0.0, 0.05])
+    side = jnp.array([0.0, -0.1])  # the hand at the object's -y side, the object unturned
+    nominal = R.nominal_yaw(jnp.zeros(2), side, R.grasp_facing_offset(grasp))
+    assert float(quat_distance(yaw_quat(jnp.float32(0.0)), yaw_quat(nominal))) == pytest.approx(np.pi / 2, abs=1e-5)
+
+
 def test_lambda():
     assert float(R.lam(0.0, 0.0, 0.2, 1.0)) == pytest.approx(1.0)
     assert float(R.lam(0.1, 0.5, 0.2, 1.0)) == pytest.approx(0.5 * 0.5)

@@ -352,7 +352,12 @@ class Env:
         self.nominal_obj_pos = jnp.asarray(nominal.obj_pos)
         self.nominal_obj_quat = jnp.asarray(nominal.obj_quat)
         self.nominal_approach = jnp.asarray(nominal.approach)
-        self.nominal_yaw_offset = jnp.asarray(nominal.yaw_offset)
+        # r_orient's yaw offset: the nominal start's (base reference), or the one that puts D_or at 0
+        # with the hand at the target grasp (hand reference: the grasp's hand-to-object direction)
+        self.orient_from_hand = self.cfg.reward.orient_reference == "hand"
+        grasp_pos = jnp.asarray(np.stack([pos for pos, _ in hand_targets]), jnp.float32)
+        offset = R.grasp_facing_offset(grasp_pos) if self.orient_from_hand else nominal.yaw_offset
+        self.orient_yaw_offset = jnp.asarray(offset, jnp.float32)
         init = self.cfg.env.init
         self.arm_bank = jnp.asarray(
             S.arm_bank(
@@ -491,8 +496,8 @@ class Env:
             dhj = jnp.zeros(())
         verts_z = obj_pos[2] + quat_rotate(obj_quat, self.vertices[inst])[:, 2]
         clearance = jnp.min(verts_z) - self.table_height
-        away = obj_pos[:2] - self.base_pos[:2]  # nominal: the yaw of the instance's nominal start
-        nominal = yaw_quat(jnp.arctan2(away[1], away[0]) + self.nominal_yaw_offset[inst])
+        origin = hand_pos[:2] if self.orient_from_hand else self.base_pos[:2]  # docs/env.md
+        nominal = yaw_quat(R.nominal_yaw(obj_pos[:2], origin, self.orient_yaw_offset[inst]))
         if self.analytic_arm:
             jac_det = kinematics.manipulability(d.qpos[self.arm_qpos])  # |det J|: r_MP takes the abs
         else:

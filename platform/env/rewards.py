@@ -67,6 +67,22 @@ def r_hold(sdf_points, rho: float, d_max):
     return jnp.mean(jnp.clip((depth - rho) / d_max, 0.0, 1.0), axis=-1)
 
 
+def nominal_yaw(obj_xy, origin_xy, offset):
+    """r_orient's nominal yaw (object z up): object x pointing horizontally away from ``origin``
+    (the robot base, or the hand: ``reward.orient_reference``), turned by ``offset``."""
+    away = obj_xy - origin_xy
+    return jnp.arctan2(away[..., 1], away[..., 0]) + offset
+
+
+def grasp_facing_offset(hand_pos_object):
+    """The ``offset`` of :func:`nominal_yaw` around the hand that makes the nominal yaw the object's
+    own when the hand is at ``hand_pos_object`` (the target grasp's hand position, object frame):
+    D_or is then 0 at the grasp whatever the object's yaw, and r_orient pays for the hand's going
+    round to the grasp's side as much as for turning the object."""
+    to_object = -hand_pos_object[..., :2]
+    return -jnp.arctan2(to_object[..., 1], to_object[..., 0])
+
+
 def r_orient(dor_prev, dor):
     """Orient reward; D_or = phi(o_r, o_r_nominal), normalised by pi."""
     return differential(dor_prev, dor, jnp.pi)
