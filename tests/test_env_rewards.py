@@ -39,7 +39,9 @@ def test_nominal_yaw_around_the_base_and_around_the_hand():
     grasp = jnp.array([-0.1, 0.0, 0.05])
     side = jnp.array([0.0, -0.1])  # the hand at the object's -y side, the object unturned
     nominal = R.nominal_yaw(jnp.zeros(2), side, R.grasp_facing_offset(grasp))
-    assert float(quat_distance(yaw_quat(jnp.float32(0.0)), yaw_quat(nominal))) == pytest.approx(np.pi / 2, abs=1e-5)
+    assert float(quat_distance(yaw_quat(jnp.float32(0.0)), yaw_quat(nominal))) == pytest.approx(
+        np.pi / 2, abs=1e-5
+    )
 
 
 def test_lambda():
