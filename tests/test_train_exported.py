@@ -97,7 +97,7 @@ def test_the_key_follows_what_the_trace_depends_on():
     example = (state, carry, {})
     key = exported.update_key(config, "abc", example)
     same = load_config("toy", ["ppo.num_envs=16", "ppo.rollout_steps=4", "logging.log_every_updates=1",
-                               "dataset.root=/elsewhere"])  # fmt: skip
+                               "dataset.root=/elsewhere", "ppo.total_env_steps=123456", "seed=7"])  # fmt: skip
     assert exported.update_key(same, "abc", example) == key
     assert exported.update_key(config, "abd", example) != key  # another dataset
     lr = load_config("toy", ["ppo.num_envs=16", "ppo.rollout_steps=4", "ppo.learning_rate=1e-3"])

@@ -11,7 +11,8 @@ update, not constants of it (``Env.shared_arrays``), so neither the export nor t
 holds them.
 
 The key (:func:`update_key`) covers the code (the import closure of the trainer), the config (all
-but ``logging`` and the dataset's path), the dataset (its manifest hash), the shapes and
+but ``logging``, the dataset's path, the seed and the run's length, none of which the trace
+reads: another seed of a config loads the first one's update), the dataset (its manifest hash), the shapes and
 structure of the arguments, and the JAX / MuJoCo versions and backend: a hit is the same program.
 Only the one-device update is exported; over a device mesh the update is jitted as before.
 """
@@ -42,6 +43,8 @@ def update_key(config, data_hash: str | None, example: tuple) -> str:
     settings = config.model_dump(mode="json")
     settings.pop("logging", None)  # where and how often a run writes: not the program
     settings.get("dataset", {}).pop("root", None)  # the same files elsewhere (data_hash is their content)
+    settings.get("ppo", {}).pop("total_env_steps", None)  # the run's length: progress is an argument
+    settings.pop("seed", None)  # the initial parameters and keys, which are arguments too
     leaves = jax.tree_util.tree_flatten_with_path(example)[0]  # names, not treedef reprs (object ids)
     parts = {
         "format": FORMAT,
