@@ -25,7 +25,6 @@ import os
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
@@ -134,7 +133,7 @@ class Placement:
         the stage one too, so that a resume in a later stage loads the same compiled reset: a
         constant stage compiled it again, 18 s of an H100 call after an advance)."""
         start = lambda k, shared, s: ppo.start_carry(env.with_shared(shared), k, s)  # noqa: E731
-        shared, stage = env.shared_arrays(), jnp.int32(stage)
+        shared, stage = env.shared_arrays(), np.int32(stage)
         if not self.sharded:
             return jax.jit(start)(key, shared, stage)
         self.carry_sharding = env_batch_shardings(
