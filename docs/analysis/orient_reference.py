@@ -5,7 +5,8 @@ does not mean to turn the object, so what it earns is what the reward gives for 
 One episode of N train-mode envs from the `upright` stage's starts (the three-stage curriculum of
 GPU runs 6 and 7), the reference controller's actions (:func:`fcg.env.scripted.
 grasp_approach_action`) with each reference in turn; per category, over each env's first episode
-until its pre-grasp: the summed r_orient (scaled, x500), the summed r_hp, the pre-grasp rate (r_T, under the upright rule) and
+until its pre-grasp: the summed r_orient (scaled, x500) and the 99th percentile of its
+per-step size, the summed r_hp, the pre-grasp rate (r_T, under the upright rule) and
 the object's tilt at the end.
 
     python docs/analysis/orient_reference.py [--dataset .data/paper] [--envs 60] [--steps 120]
@@ -58,13 +59,15 @@ def report(reference: str, env, inst, trace) -> None:
     for cat in ("drill", "spray_bottle", "mug"):
         cols = cats == cat
         orient = (m["reward/r_orient"] * first)[:, cols].sum(0)
+        per_step = np.abs(m["reward/r_orient"][:, cols][first[:, cols]])  # its noise: r_hp is <= 1
         hp = (m["reward/r_hp"] * first)[:, cols].sum(0)
         reached = (m["reward/r_T"] * first)[:, cols].max(0) > 0
         last = np.argmax(np.cumsum(first[:, cols], 0), 0)
         tilt = m["dist/tilt"][last, np.flatnonzero(cols)]
         print(
             f"{reference:4s} {cat:12s} n={cols.sum():2d} | r_orient sum {np.median(orient):7.1f} "
-            f"(mean {orient.mean():7.1f}) | r_hp sum {np.median(hp):5.1f} | pre-grasp {reached.mean():.2f} "
+            f"(mean {orient.mean():7.1f}), per step |r_orient| p99 {np.percentile(per_step, 99):5.1f} "
+            f"| r_hp sum {np.median(hp):5.1f} | pre-grasp {reached.mean():.2f} "
             f"| tilt at the end {np.median(tilt):.2f} rad"
         )
 
