@@ -355,8 +355,10 @@ class Env:
         # r_orient's yaw offset: the nominal start's (base reference), or the one that puts D_or at 0
         # with the hand at the target grasp (hand reference: the grasp's hand-to-object direction)
         self.orient_from_hand = self.cfg.reward.orient_reference == "hand"
-        grasp_pos = jnp.asarray(np.stack([pos for pos, _ in hand_targets]), jnp.float32)
-        offset = R.grasp_facing_offset(grasp_pos) if self.orient_from_hand else nominal.yaw_offset
+        if self.orient_from_hand:
+            offset = R.grasp_facing_offset(np.stack([pos for pos, _ in hand_targets]))
+        else:
+            offset = nominal.yaw_offset
         self.orient_yaw_offset = jnp.asarray(offset, jnp.float32)
         init = self.cfg.env.init
         self.arm_bank = jnp.asarray(

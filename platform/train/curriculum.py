@@ -55,18 +55,20 @@ class CurriculumScheduler:
 
     def below(self) -> np.ndarray:
         """Indices of the instances whose window rate is under the stage's ``advance_success``."""
-        episodes, successes = self.window_counts()
+        return self._below(*self.window_counts())
+
+    def _below(self, episodes: np.ndarray, successes: np.ndarray) -> np.ndarray:
         return np.flatnonzero(successes < self.stage_config.advance_success * episodes)
 
     def ready(self) -> bool:
         """Would the current stage be passed on the current windows?"""
         if self.is_last or not self.config.enabled:
             return False
-        episodes, _ = self.window_counts()
+        episodes, successes = self.window_counts()
         stage = self.stage_config
         if np.any(episodes < stage.min_episodes_per_instance):
             return False
-        passing = self.num_instances - len(self.below())
+        passing = self.num_instances - len(self._below(episodes, successes))
         return passing >= math.ceil(stage.advance_instances * self.num_instances - 1e-9)
 
     def record(self, episodes: np.ndarray, successes: np.ndarray) -> bool:
