@@ -55,3 +55,41 @@ def test_cli_reference_is_current():
 
     current = (REPO / "docs" / "cli.md").read_text()
     assert current == render(), "docs/cli.md is stale: run `python -m fcg.utils.clidoc > docs/cli.md`"
+
+
+def test_slim_wheel_keeps_what_is_imported(tmp_path):
+    """The GPU carry's wheels lose only what is never imported, RECORD included; a wheel with
+    nothing to drop is left byte for byte."""
+    import zipfile
+
+    from fcg.utils.slim_wheel import slim
+
+    names = {
+        "igl/__init__.py": "from .pyigl_core import *\n",
+        "igl/pyigl_core.abi3.so": "x" * 1000,
+        "igl/embree/__init__.py": "",
+        "lib64/libembree4.a": "y" * 5000,
+        "include/Eigen/Core": "z" * 100,
+        "mujoco/experimental/studio.py": "",
+    }
+    record = "".join(f"{n},sha256=0,1\n" for n in names) + "libigl-2.6.3.dist-info/RECORD,,\n"
+    wheel = tmp_path / "libigl-2.6.3-cp312-abi3-any.whl"
+    with zipfile.ZipFile(wheel, "w") as z:
+        for n, text in names.items():
+            z.writestr(n, text)
+        z.writestr("libigl-2.6.3.dist-info/RECORD", record)
+    assert slim(wheel) > 0
+    with zipfile.ZipFile(wheel) as z:
+        kept = set(z.namelist())
+        assert kept == {"igl/__init__.py", "igl/pyigl_core.abi3.so", "libigl-2.6.3.dist-info/RECORD"}
+        lines = z.read("libigl-2.6.3.dist-info/RECORD").decode().splitlines()
+    assert [line.split(",")[0] for line in lines] == [
+        "igl/__init__.py",
+        "igl/pyigl_core.abi3.so",
+        "libigl-2.6.3.dist-info/RECORD",
+    ]
+    plain = tmp_path / "plain-1.0-py3-none-any.whl"
+    with zipfile.ZipFile(plain, "w") as z:
+        z.writestr("plain/__init__.py", "")
+    before = plain.read_bytes()
+    assert slim(plain) == 0 and plain.read_bytes() == before

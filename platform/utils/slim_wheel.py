@@ -3,9 +3,12 @@ the device tool's 64 MiB carry budget beside a baked dataset (docs/gpu.md).
 
 ``python -m fcg.utils.slim_wheel WHEEL_DIR`` rewrites, in place, every wheel in the folder that
 has entries under :data:`DROP`, removing them and their lines in ``RECORD``. Measured on the
-3.17.0 wheels: ``mujoco/experimental`` (the Studio app and its UI libraries) is 15.4 MB of the
+pinned wheels: ``mujoco/experimental`` (the Studio app and its UI libraries) is 15.4 MB of the
 26.7 MB mujoco wheel and ``mujoco/mjx/test_data`` 6.3 MB of the 7.3 MB mjx wheel; neither is
-imported by ``import mujoco`` or ``from mujoco import mjx``.
+imported by ``import mujoco`` or ``from mujoco import mjx``. Of libigl's 13.9 MB the env build
+imports only ``igl`` itself (``igl/__init__.py`` loads ``pyigl_core``, which links nothing but
+the C and C++ runtimes): Embree's static libraries, the headers, the docs and the optional
+modules (embree, copyleft, triangle, spectra, ...) go.
 """
 
 from __future__ import annotations
@@ -14,7 +17,17 @@ import sys
 import zipfile
 from pathlib import Path
 
-DROP = ("mujoco/experimental/", "mujoco/mjx/test_data/")
+LIBIGL_EXTRAS = ("embree/", "copyleft/", "triangle/", "spectra/", "cycodebase/", "predicates/")
+DROP = (
+    "mujoco/experimental/",
+    "mujoco/mjx/test_data/",
+    "include/",  # libigl's Eigen and libigl headers
+    "lib64/",  # libigl's Embree static libraries (libembree4.a alone is 16.6 MB)
+    "share/",  # libigl's docs and man pages
+    "embree-vars.",
+    "igl/pyigl_core.pyi",
+    *("igl/" + extra for extra in LIBIGL_EXTRAS),
+)
 
 
 def slim(wheel: Path) -> int:
