@@ -24,6 +24,14 @@ bench_env() {
   timeout "${T:-150}" python3 -m fcg bench env --dataset "$R/.data/paper" --steps 30 \
     --out "$OUT/bench-$tag.json" "$@" 2>&1 | grep -v -i warp | grep -E -v "━|^\s*$" | tail -"${TAIL:-16}"
 }
+# The training dataset: $DATA is .gpu-data/paper where carried, else .data/paper; a run that
+# recorded .data/paper as its root finds it there (a link). train-pair.sh makes it before its two
+# runs start: two `ln -s` onto one existing link would put a second link inside the dataset.
+data_link() {
+  DATA=$R/.gpu-data/paper
+  [ -d $DATA ] || DATA=$R/.data/paper
+  [ -d $R/.data/paper ] || { mkdir -p $R/.data && ln -s $DATA $R/.data/paper; }
+}
 # The persistent XLA cache of an earlier call (same code, config and GPU kind: a resume loads its
 # exported update and compiled program instead of tracing and compiling them again).
 cache_unpack() {

@@ -9,7 +9,7 @@
 # "[N] " before each line. The compiled cache (.gpu-runs/jax-cache.tgz) is shared by both and comes
 # back once, as $OUT/jax-cache.tgz: 7 files of the device's 8.
 . docs/gpu-scripts/device-env.sh
-mkdir -p /tmp/fcgh && cache_unpack
+mkdir -p /tmp/fcgh && cache_unpack && data_link
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${MEM_FRACTION:-0.45}
 i=0
 for spec in "$@"; do

@@ -22,8 +22,7 @@ PRESET=$1 NAME=$2 MINUTES=$3; shift 3
 if [ "${EVAL:-0}" = 1 ] && ! ls $R/.whl-eval/*.whl >/dev/null 2>&1; then
   echo "EVAL=1: carry .whl-eval too (fcg eval records its rollouts to MCAP)"; exit 2
 fi
-DATA=$R/.gpu-data/paper; [ -d $DATA ] || DATA=$R/.data/paper
-[ -d $R/.data/paper ] || { mkdir -p $R/.data && ln -s $DATA $R/.data/paper; }
+data_link
 W=${WORK:-/tmp}
 rm -rf $W/runs $W/fork; mkdir -p $W/runs /tmp/fcgh $W/fork
 [ -f $R/.gpu-runs/$NAME.tgz ] && tar -xzf $R/.gpu-runs/$NAME.tgz -C $W/runs
