@@ -1,7 +1,9 @@
 # GPU call: two train.sh runs at once on one GPU, so that two configs (an A/B, two seeds) share
-# one call's wall clock. At 4,096 envs one run leaves the H100 underused (at 2 substeps 8,192 envs
-# give 1.4-1.5x the env steps/s of 4,096: docs/performance.md), so two together get more env steps
-# in all than one alone; each process takes MEM_FRACTION (default 0.45) of the GPU memory.
+# one call: one machine start, one carry, the same conditions for both. It does not add
+# throughput: the GPU time-slices the two processes (session 21, GPU runs 8 and 9: each ran at
+# 48.5 % of its speed alone, 0.97x of the two one after the other; docs/performance.md), and the
+# fresh compiles run side by side (first update 101.7 s against ~80 s alone). Each process takes
+# MEM_FRACTION (default 0.45) of the GPU memory.
 # Usage on the device, from the repo root, carry [".whl", ".gpu-data", ".gpu-runs"]:
 #   bash docs/gpu-scripts/train-pair.sh "SPEC_1" "SPEC_2"
 # SPEC: train.sh's words, [VAR=value ...] PRESET NAME MINUTES [--set ...] (single quotes inside).
