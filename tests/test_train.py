@@ -179,6 +179,12 @@ def test_fork_starts_a_new_run_where_the_source_stopped(tmp_path, capsys):
     _fcg(*base, "--name", "from-export", "--fork", "src-export")
     forked = registry.get("from-export").meta()
     assert forked["status"] == "finished" and forked["forked_from"]["optimiser"].startswith("zeroed")
+    (exported,) = list_checkpoints(registry.get("src-export").checkpoints)  # and as its file
+    _fcg(*base, "--name", "from-file", "--fork", str(exported))
+    assert registry.get("from-file").meta()["forked_from"]["optimiser"].startswith("zeroed")
+    (own,) = list_checkpoints(registry.get("from-file").checkpoints)[-1:]  # not an export: Adam kept
+    _fcg(*base, "--set", "ppo.total_env_steps=9216", "--name", "from-own", "--fork", str(own))
+    assert "optimiser" not in registry.get("from-own").meta()["forked_from"]
     before = sorted(p.name for p in tmp_path.iterdir())
     _fcg(*base, "--name", "dry", "--fork", "src", "--dry-run")  # checks the source, makes no run
     assert "would fork" in " ".join(capsys.readouterr().out.split())

@@ -195,8 +195,9 @@ def fork_source(source: str | Path, runs_root: str | Path, config) -> tuple[Path
     ``source``: a checkpoint file, or a run (id, prefix, name or folder under ``runs_root``: its
     newest checkpoint). Checked against ``config`` here (step counts, stages), before the new run
     exists; whether it fits the network is checked when it is loaded, naming the file. An exported
-    policy (``fcg runs export``: Adam's moments zeroed) can be forked: ``info["optimiser"]`` says
-    that Adam starts afresh, which a resume would hide and a new run states."""
+    policy (``fcg runs export``: Adam's moments zeroed) can be forked, as a run or as its file:
+    ``info["optimiser"]`` says that Adam starts afresh (the checkpoint's own meta records the
+    export), which a resume would hide and a new run states."""
     from fcg.runs.registry import Registry
 
     path, info = Path(source), {}
@@ -207,10 +208,11 @@ def fork_source(source: str | Path, runs_root: str | Path, config) -> tuple[Path
         if not found:
             raise CheckpointError(f"{run.checkpoints}: no checkpoint to fork")
         path, info = found[-1], {"run": run.id, "dataset_hash": meta.get("dataset_hash")}
-        if "exported_from" in meta:
-            info["optimiser"] = "zeroed by the export: Adam starts afresh"
+    checkpoint_meta = read_meta(path)
+    if "optimiser_state" in checkpoint_meta:
+        info["optimiser"] = "zeroed by the export: Adam starts afresh"
     ppo = config.ppo
-    check_fits(read_meta(path), path, ppo.num_envs * ppo.rollout_steps, len(config.curriculum.stages))
+    check_fits(checkpoint_meta, path, ppo.num_envs * ppo.rollout_steps, len(config.curriculum.stages))
     return path, {**info, "checkpoint": str(path.resolve())}
 
 
