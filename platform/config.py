@@ -650,6 +650,16 @@ def load_config(
         data = _merge(data, _parse_yaml(text, str(path)))
         source = str(path)
     _validate(data, source)  # report preset/file errors before blaming the overrides
+    return _apply_overrides(data, overrides, source)
+
+
+def with_overrides(config: Config, overrides: list[str] | tuple[str, ...]) -> Config:
+    """``config`` with ``--set`` overrides applied and validated (``fcg eval --set``: a trained
+    run's config evaluated under other settings); ``config`` itself is left as it is."""
+    return _apply_overrides(config.model_dump(mode="json"), overrides, "config")
+
+
+def _apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...], source: str) -> Config:
     for text in overrides:  # all applied before validating: their order must not matter
         path_parts, value = parse_override(text)
         _set_dotted(data, path_parts, value, Config)

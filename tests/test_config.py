@@ -13,6 +13,7 @@ from fcg.config import (
     parse_override,
     preset_names,
     to_yaml,
+    with_overrides,
 )
 from fcg.errors import ConfigError
 
@@ -191,3 +192,17 @@ def test_pair_cap_below_the_hand_capsules_is_refused(sets, smallest):
         load_config("smoke", sets)
     load_config("smoke", [*sets[:-1], f"env.max_geom_pairs={smallest}"])
     load_config("smoke", [*sets[:-1], "env.max_geom_pairs=-1"])
+
+
+def test_with_overrides_changes_a_copy_and_validates():
+    """``fcg eval --set``: a run's resolved config under another setting, the run's own untouched;
+    a bad key or value is the same error as for ``fcg train --set``."""
+    config = load_config("paper-explicit", ["env.substeps=2"])
+    changed = with_overrides(config, ["env.substeps=4", "curriculum.stages.0.max_tilt=0.2"])
+    assert (changed.env.substeps, changed.curriculum.stages[0].max_tilt) == (4, 0.2)
+    assert config.env.substeps == 2 and config.curriculum.stages[0].max_tilt != 0.2
+    assert diff_configs(config, changed) == diff_configs(config, with_overrides(changed, []))
+    with pytest.raises(ConfigError, match="closest valid key: 'env.substeps'"):
+        with_overrides(config, ["env.substepz=4"])
+    with pytest.raises(ConfigError, match="env.substeps"):
+        with_overrides(config, ["env.substeps=-1"])

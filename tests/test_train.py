@@ -146,6 +146,22 @@ def test_cli_time_limit_resume_of_a_copied_folder_and_eval(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["eval", str(checkpoint), "--stage", "2"])
     assert exc.value.code == 2
+    # under another setting than the run's (--set): recorded, in files of its own, the run's
+    # config and the other tables untouched
+    config_text = (copy / "config.yaml").read_text()
+    _fcg("eval", str(checkpoint), "--attempts", "2", "--split", "test", "--stage", "0",
+         "--set", "eval.episode_steps=7")  # fmt: skip
+    other = json.loads((copy / "eval" / "results-near-eval.episode_steps-7.json").read_text())
+    assert (
+        other["overrides"] == ["eval.episode_steps=7"]
+        and other["episode_steps"] == 7 != near["episode_steps"]
+    )
+    assert "Not the run's config" in (copy / "eval" / "results-near-eval.episode_steps-7.md").read_text()
+    assert json.loads((copy / "eval" / "results-near.json").read_text()) == near
+    assert (copy / "config.yaml").read_text() == config_text
+    with pytest.raises(SystemExit) as exc:
+        main(["eval", str(checkpoint), "--set", "eval.no_such_key=1"])
+    assert exc.value.code != 0
 
 
 def test_fork_starts_a_new_run_where_the_source_stopped(tmp_path, capsys):

@@ -32,11 +32,18 @@ def register(app: typer.Typer) -> None:
             help="start from this curriculum stage's placements (default: the last = the "
             "paper's protocol; 0: the nominal start); written to eval/results-<stage name>.*",
         ),
+        overrides: list[str] = typer.Option(
+            [],
+            "--set",
+            "-s",
+            help="evaluate under another setting than the run's, KEY=VALUE (repeatable; e.g. "
+            "env.substeps=4); recorded, and written to eval/results[-<stage>]-<key>-<value>.*",
+        ),
     ) -> None:
         """Evaluate a checkpoint with the paper's protocol; writes <run>/eval/results.{json,md}."""
         from fcg.dataset_tools.paths import resolve_dataset
         from fcg.errors import ConfigError
-        from fcg.evaluate.evaluate import evaluate_run, resolve_target, stage_suffix
+        from fcg.evaluate.evaluate import eval_suffix, evaluate_run, resolve_target
         from fcg.evaluate.table import markdown
 
         valid: tuple[Literal["train", "test", "all"], ...] = ("train", "test", "all")
@@ -69,7 +76,8 @@ def register(app: typer.Typer) -> None:
                 dataset=folder,
                 num_envs=num_envs,
                 stage=stage,
+                overrides=overrides,
             )
         console.print(Markdown(markdown(results)))
-        stem = "results" + stage_suffix(results["stage"])
+        stem = "results" + eval_suffix(results)
         console.print(f"wrote {run.eval_dir / stem}.json and {stem}.md")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -10,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from fcg.config import Config, load_config, preset_names
+from fcg.config import Config, load_config, preset_names, with_overrides
 from fcg.dataset_tools.paths import dataset_hash, dataset_root
 from fcg.errors import ConfigError, RunError
 from fcg.evaluate.protocol import run_attempts
@@ -79,10 +80,15 @@ def eval_env(config: Config, split: str):
     return env
 
 
-def stage_suffix(stage: dict[str, Any]) -> str:
-    """'' for the protocol's stage, else '-<stage name>': what the files of an off-protocol eval
-    (``results-<name>.*``, ``eval-<name>_*.mcap``) carry so the protocol's are kept."""
-    return "" if stage["protocol"] else f"-{stage['name']}"
+def eval_suffix(results: dict[str, Any]) -> str:
+    """What the files of an eval off the protocol or off the run's config carry, so that the
+    protocol's own are kept: '-<stage name>' for another stage's starts, then '-<key>-<value>' for
+    each ``--set`` override (``results-nominal-env.substeps-4.md``, ``eval-nominal-..._*.mcap``);
+    '' for the protocol under the run's config."""
+    stage = results["stage"]
+    parts = [] if stage["protocol"] else [stage["name"]]
+    parts += [re.sub(r"[^A-Za-z0-9._-]+", "-", text) for text in results.get("overrides", ())]
+    return "".join(f"-{part}" for part in parts)
 
 
 def deterministic_policy(
@@ -113,6 +119,7 @@ def evaluate_run(
     dataset: Path | None = None,
     num_envs: int | None = None,
     stage: int | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Run the protocol on the train and/or test objects; write ``eval/results.{json,md}``.
 
@@ -121,8 +128,11 @@ def evaluate_run(
     (a policy trained on a GPU evaluated on a CPU); it does not change what is measured.
     ``stage`` starts the attempts from that curriculum stage's placements instead of the last
     stage's (the paper's protocol), e.g. 0 for a policy that has only learned the nominal start;
-    its results go to ``eval/results-<stage name>.{json,md}`` so the protocol's table is kept."""
-    config = run.config()
+    its results go to ``eval/results-<stage name>.{json,md}`` so the protocol's table is kept.
+    ``overrides`` (``--set k=v``) evaluate under other settings than the run's (e.g. the physics
+    of ``env.substeps=4`` for a policy trained at 2); the results record them and their files'
+    names carry them (``eval_suffix``)."""
+    config = run.config() if not overrides else with_overrides(run.config(), overrides)
     if num_envs is not None:
         config.eval.num_envs = num_envs
     if dataset is None:
@@ -143,6 +153,8 @@ def evaluate_run(
         "interval_methods": {"table": "wald (normal approximation)", "also": "wilson score"}, "splits": {},
         "stage": {"index": stage, "name": stages[stage].name, "protocol": stage == last},
     }  # fmt: skip
+    if overrides:
+        results["overrides"] = list(overrides)
     root = dataset_root(config.dataset)
     data_hash = dataset_hash(root) if config.env.kind == "mjx" else ""  # the toy env has no dataset
     if config.env.kind == "mjx":
@@ -167,9 +179,7 @@ def evaluate_run(
     if outcome.trace is not None:
         meta = {"run_id": run.id, "checkpoint": checkpoint.name, "seed": seed, "dataset_hash": data_hash,
                 "stage": stages[stage].name}  # fmt: skip
-        paths = write_rollouts(
-            env, outcome.trace, run.rollouts, meta, "eval" + stage_suffix(results["stage"])
-        )
+        paths = write_rollouts(env, outcome.trace, run.rollouts, meta, "eval" + eval_suffix(results))
         results["rollouts"] = [str(p.relative_to(run.path)) for p in paths]
     n, s = outcome.counts(env.num_instances)
     reached = np.bincount(outcome.instance, weights=outcome.pregrasp, minlength=env.num_instances)
@@ -190,5 +200,5 @@ def evaluate_run(
             results["splits"][name]["by_start"] = start_results(
                 outcome.success[mine], outcome.pregrasp[mine], outcome.start[mine], sides
             )
-    write_results(run.eval_dir, results, "results" + stage_suffix(results["stage"]))
+    write_results(run.eval_dir, results, "results" + eval_suffix(results))
     return results

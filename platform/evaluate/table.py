@@ -125,6 +125,9 @@ def markdown(results: dict[str, Any]) -> str:
             f"({stage['name']})'s placements.",
             "",
         ]
+    if results.get("overrides"):
+        changed = ", ".join(f"`{text}`" for text in results["overrides"])
+        lines += [f"**Not the run's config**: evaluated with {changed}.", ""]
     if "dataset" in results:
         d = results["dataset"]
         other = d.get("trained_on") and d["trained_on"] != d["hash"]
