@@ -70,7 +70,6 @@ def test_slim_wheel_keeps_what_is_imported(tmp_path):
         "igl/embree/__init__.py": "",
         "lib64/libembree4.a": "y" * 5000,
         "include/Eigen/Core": "z" * 100,
-        "mujoco/experimental/studio.py": "",
     }
     record = "".join(f"{n},sha256=0,1\n" for n in names) + "libigl-2.6.3.dist-info/RECORD,,\n"
     wheel = tmp_path / "libigl-2.6.3-cp312-abi3-any.whl"
@@ -88,8 +87,18 @@ def test_slim_wheel_keeps_what_is_imported(tmp_path):
         "igl/pyigl_core.abi3.so",
         "libigl-2.6.3.dist-info/RECORD",
     ]
+    mujoco = tmp_path / "mujoco-3.17.0-cp312-cp312-manylinux.whl"
+    with zipfile.ZipFile(mujoco, "w") as z:
+        z.writestr("mujoco/__init__.py", "")
+        z.writestr("mujoco/experimental/studio.py", "s" * 1000)
+    assert slim(mujoco) > 0
+    with zipfile.ZipFile(mujoco) as z:
+        assert z.namelist() == ["mujoco/__init__.py"]
+    # another distribution's folders of the same generic names (include/, share/) are its own
     plain = tmp_path / "plain-1.0-py3-none-any.whl"
     with zipfile.ZipFile(plain, "w") as z:
         z.writestr("plain/__init__.py", "")
+        z.writestr("include/plain.h", "")
+        z.writestr("share/plain.txt", "")
     before = plain.read_bytes()
     assert slim(plain) == 0 and plain.read_bytes() == before
