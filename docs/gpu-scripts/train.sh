@@ -12,7 +12,8 @@
 # console output), the checkpoints of stage advances (stage-ckpt-*.npz) and eval/results.* also
 # come back loose.
 # WORK (default /tmp) holds the unpacked runs ($WORK/runs, $WORK/fork); FORK may also name a
-# checkpoint file in the tree (.gpu-runs/stage-ckpt-*.npz: a fork from a stage advance's policy).
+# checkpoint file in the tree (.gpu-runs/stage-ckpt-*.npz: a stage advance's state; or a committed
+# export's runs/<id>/checkpoints/ckpt-*.npz).
 # train-pair.sh runs two of these at once with CACHE=0 (it carries the cache itself) and LOOSE=0
 # (metrics.jsonl and meta.json only inside the archive: the device returns 8 files).
 # The dataset: `make gpu-data` (.gpu-data/paper: .data/paper without the visual meshes, which no
@@ -47,7 +48,7 @@ else
 fi
 [ -f $OUT/train.log ] && { grep -E "^update: |resumed from|forked from" $OUT/train.log; tail -15 $OUT/train.log; }
 RUN=$(ls -d $W/runs/*/ | head -1); RUN=${RUN%/}
-# the policy of each stage advance comes back loose (stage-<ckpt>.npz, 1.5 MB): in the archive it
+# the state of each stage advance comes back loose (stage-<ckpt>.npz, 4.7 MB with Adam's moments): in the archive it
 # would travel with every later call, and the carry has no room for it beside the compiled cache
 pack() { tar -czf $OUT/$NAME.tgz.part --exclude=stage-checkpoints -C $W/runs $(basename $RUN) && mv $OUT/$NAME.tgz.part $OUT/$NAME.tgz; }
 pack && { [ "${LOOSE:-1}" = 0 ] || cp $RUN/metrics.jsonl $RUN/meta.json $OUT/; }   # first: a call cut short during eval keeps its training
