@@ -2,6 +2,7 @@
 checkpoint fits the network that config builds (what `fcg eval` and `fcg view` on a CPU need).
 A change to the config schema, the network or the observation that would strand them fails here."""
 
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -13,8 +14,15 @@ from fcg.evaluate.evaluate import load_policy_state
 from fcg.runs.registry import Registry
 from fcg.train.checkpoint import list_checkpoints
 
-RUNS = Path(__file__).resolve().parents[1] / "runs"
-COMMITTED = sorted(p.parent.name for p in RUNS.glob("*/config.yaml"))
+REPO = Path(__file__).resolve().parents[1]
+RUNS = REPO / "runs"
+# the runs .gitignore lets in (runs/README.md: "`.gitignore` names them"), not every folder under
+# runs/: `make demo` writes its own run there, and a newcomer runs the tests after it
+COMMITTED = sorted(re.findall(r"^!/runs/([^/\s]+)/$", (REPO / ".gitignore").read_text(), re.MULTILINE))
+
+
+def test_every_committed_run_is_there():
+    assert COMMITTED and all((RUNS / run_id / "config.yaml").is_file() for run_id in COMMITTED), COMMITTED
 
 
 def test_the_repository_commits_policies_of_both_representations():
