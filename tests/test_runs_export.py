@@ -51,7 +51,7 @@ def test_export_keeps_the_policy_drops_the_optimiser(trained, tmp_path):
     ):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     moments = [x for x in jax.tree.leaves(b.opt_state) if np.issubdtype(np.asarray(x).dtype, np.floating)]
-    assert moments and all(not np.asarray(x).any() for x in moments)
+    assert moments and all(not np.asarray(x).any() for x in jax.tree.leaves(b.opt_state))  # and the count
     assert any(np.asarray(x).any() for x in jax.tree.leaves(a.opt_state))  # the source had real moments
     obs = jax.random.normal(jax.random.PRNGKey(0), (8, env.obs_size))
     key = jax.random.PRNGKey(1)

@@ -1,9 +1,9 @@
 """``fcg runs export``: a trained policy as a small, self-contained run that can live in git.
 
 The export is a run folder of its own (new id, the given name) holding the source run's resolved
-config, metrics and eval tables, and one checkpoint in the usual format whose optimiser moments
-are zeroed and whose file is compressed: the policy (network parameters, observation normaliser)
-is exact, the Adam state is gone. ``fcg eval`` and ``fcg view`` use it as they use any run;
+config, metrics and eval tables, and one checkpoint in the usual format whose optimiser state
+(Adam's moments and step count) is zeroed and whose file is compressed: the policy (network
+parameters, observation normaliser) is exact, the Adam state is gone. ``fcg eval`` and ``fcg view`` use it as they use any run;
 ``fcg train --resume`` refuses it (a resume would silently restart Adam). The config's
 ``dataset.root`` is cleared and its ``dataset.name`` is the baked dataset's own, so the policy looks
 for its dataset where ``fcg dataset bake`` puts it by default, and ``meta.json`` records the hash
@@ -30,12 +30,14 @@ OPTIMISER_LEAF = ".opt_state"  # leaf paths of TrainState.opt_state start with t
 
 
 def strip_optimiser(source: Path, target: Path) -> dict:
-    """Copy checkpoint ``source`` to ``target`` with every floating optimiser leaf zeroed, compressed;
-    returns its meta. The leaf list, shapes and dtypes stay, so ``load_checkpoint`` reads it."""
+    """Copy checkpoint ``source`` to ``target`` with every optimiser leaf zeroed, compressed; returns
+    its meta. The leaf list, shapes and dtypes stay, so ``load_checkpoint`` reads it. The step count
+    goes too: zero moments under a kept count would be a state Adam never has (its bias correction
+    off, the first steps several times the learning rate; docs/training.md "Fork")."""
     arrays, meta = read_checkpoint(source)
     for i, leaf in enumerate(meta["leaves"]):
         key = f"leaf_{i:05d}"
-        if leaf["path"].startswith(OPTIMISER_LEAF) and np.issubdtype(arrays[key].dtype, np.floating):
+        if leaf["path"].startswith(OPTIMISER_LEAF):
             arrays[key] = np.zeros_like(arrays[key])
     meta[OPTIMISER_DROPPED] = "dropped by fcg runs export"
     arrays["__meta__"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
