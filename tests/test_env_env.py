@@ -89,6 +89,7 @@ def test_scripted_controller_reaches_explicit_grasp_and_episode_ends(explicit_en
         success = np.asarray(s.metrics["success"]) > 0
         done = np.asarray(s.done)
         assert np.all(done[success]) and not np.any(np.asarray(s.metrics["nan_reset"]))
+        assert np.all(np.asarray(s.metrics["dist/target"])[success] < 1)  # r_T's pose, in tolerances
         new = success & ~succeeded
         if new.any():
             assert np.allclose(np.asarray(s.metrics["reward/r_T"])[new], 5000.0)

@@ -111,6 +111,22 @@ def test_r_lift_and_targets():
     assert float(R.r_T_constraint(0.005, 0.1, 0.16, True, 0.01, 0.15, 0.15)) == 1.0
 
 
+def test_target_gap_counts_tolerances_and_agrees_with_r_T():
+    assert float(R.target_gap(0.03, 0.15, 0.05, 0.01, 0.15, 0.1)) == pytest.approx(3.0)  # D_hp rules
+    assert float(R.target_gap(0.005, 0.45, 0.05, 0.01, 0.15, 0.1)) == pytest.approx(3.0)  # D_hr rules
+    assert float(R.target_gap(0.005, 0.03, 0.25, 0.01, 0.15, 0.1)) == pytest.approx(2.5)  # D_hj rules
+    assert float(R.target_gap(0.005, 0.03, 0.25, 0.01, 0.15, 1.0)) == pytest.approx(0.5)  # a wider T_j
+    assert float(R.target_gap(0.005, 0.03, None, 0.01, 0.15, 0.1)) == pytest.approx(
+        0.5
+    )  # constraint: no D_hj
+    rng = np.random.default_rng(0)
+    d = rng.uniform(0, 2, (3, 1000)) * np.array([[0.01], [0.15], [0.1]])
+    below = np.asarray(R.target_gap(*d, 0.01, 0.15, 0.1)) < 1
+    np.testing.assert_array_equal(below, np.asarray(R.r_T_explicit(*d, 0.01, 0.15, 0.1)) == 1)
+    lifted = np.asarray(R.r_T_constraint(d[0], d[1], 0.0, False, 0.01, 0.15, 0.15)) == 1
+    np.testing.assert_array_equal(np.asarray(R.target_gap(d[0], d[1], None, 0.01, 0.15, 0.1)) < 1, lifted)
+
+
 def test_combine_scales_and_switches():
     terms = {"r_hp": jnp.array([1.0, 1.0]), "r_T": jnp.array([1.0, 0.0])}
     enabled = {"r_hp": jnp.array([1.0, 0.0]), "r_T": jnp.array([1.0, 1.0])}

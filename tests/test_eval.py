@@ -91,7 +91,7 @@ def test_protocol_gives_every_object_exactly_n_attempts():
     k_reset, _ = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 0))
     start = np.asarray(env.reset(k_reset, 1).metrics["dist/pos"])
     np.testing.assert_allclose(out.closest_pos[:12], start, rtol=1e-6)
-    assert np.all(np.isnan(out.closest_rot))  # the toy env has no rotation
+    assert np.all(np.isnan(out.closest_rot)) and np.all(np.isnan(out.closest_gap))  # the toy env has neither
     # moving one way from the same starts, some attempts come nearer than they started
     push = lambda obs, key: jnp.ones((obs.shape[0], 11))  # noqa: E731
     moved = run_attempts(env, push, jax.random.PRNGKey(0), attempts=2, stage=1, steps=10)
@@ -101,17 +101,22 @@ def test_protocol_gives_every_object_exactly_n_attempts():
 def test_closest_approach_is_summarised_per_category_and_tabled():
     pos = np.array([0.10, 0.20, 0.30, 0.40, 0.05])
     rot = np.array([0.5, 0.7, 1.0, np.nan, np.nan])
-    near = closest_results(pos, rot, np.array([0, 0, 1, 1, 2]), ["drill", "spray_bottle", "mug"])
+    gap = np.array([10.0, 20.0, 30.0, 40.0, np.nan])
+    near = closest_results(pos, rot, gap, np.array([0, 0, 1, 1, 2]), ["drill", "spray_bottle", "mug"])
     assert near["drill"] == {"n": 2, "pos_median": pytest.approx(0.15), "pos_p10": pytest.approx(0.11),
-                             "rot_median": pytest.approx(0.6)}  # fmt: skip
+                             "rot_median": pytest.approx(0.6), "gap_median": pytest.approx(15.0),
+                             "gap_p10": pytest.approx(11.0)}  # fmt: skip
     assert near["spray_bottle"]["rot_median"] == pytest.approx(1.0)  # NaNs left out
-    assert near["mug"]["rot_median"] is None and near["all"]["n"] == 5
+    assert near["mug"]["rot_median"] is None and near["mug"]["gap_median"] is None and near["all"]["n"] == 5
     results = _results()
     for split in ("train", "test"):
         results["splits"][split]["closest"] = near
     lines = markdown(results).splitlines()
     row = next(i for i, line in enumerate(lines) if line.startswith("Closest approach"))
-    assert lines[row + 4] == "| drills | 15.0 cm [11.0], 0.60 rad | 15.0 cm [11.0], 0.60 rad |"
+    assert (
+        lines[row + 4]
+        == "| drills | 15.0 cm [11.0], 0.60 rad; 15.0 tol [11.0] | 15.0 cm [11.0], 0.60 rad; 15.0 tol [11.0] |"
+    )
     assert lines[row + 6] == "| mugs | 5.0 cm [5.0] | 5.0 cm [5.0] |"
     assert not any(line.startswith("Closest approach") for line in markdown(_results()).splitlines())
 

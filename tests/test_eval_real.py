@@ -37,6 +37,11 @@ def test_eval_of_a_real_env_run_writes_results_and_rollouts(smoke_dataset, tmp_p
     near = train["closest"]["all"]  # how near the untrained policy came, per attempt
     assert near["n"] == 6 and 0 <= near["pos_p10"] <= near["pos_median"] < 2.0
     assert near["rot_median"] is not None and 0 <= near["rot_median"] <= np.pi
+    # per attempt the smallest gap is at least the smallest D_hp / T_p, so are its quantiles
+    t_p = config.reward.threshold_position
+    assert near["gap_median"] >= near["pos_median"] / t_p * (1 - 1e-6) and near["gap_p10"] >= near[
+        "pos_p10"
+    ] / t_p * (1 - 1e-6)
     by_start = train["by_start"]  # the smoke preset's last stage is a 'full' placement
     assert set(by_start) <= set(env.start_sides) and sum(c["success"]["n"] for c in by_start.values()) == 6
     on_disk = json.loads((run.eval_dir / "results.json").read_text())

@@ -715,7 +715,7 @@ class Env:
         )
         names += ("pregrasp",) if self.mode == "eval" else ()
         names += ("index_error",) if self._runs_grasp_test() else ()
-        for name in names + ("dist/pos", "dist/rot", "dist/joints", "dist/tilt"):
+        for name in names + ("dist/pos", "dist/rot", "dist/joints", "dist/tilt", "dist/target"):
             metrics[name] = zeros
         return State(d, obs, privileged, zeros, jnp.zeros(self.num_envs, bool), metrics, info)
 
@@ -821,6 +821,7 @@ class Env:
                 "dist/rot": safe(q["dhr"]),
                 "dist/joints": safe(q["dhj"]),
                 "dist/tilt": safe(q["tilt"]),
+                "dist/target": safe(self._target_gap(q)),
             },
             lift_clearance=safe(q["clearance"]),
             **{k: jnp.where(bad, 0.0, v.astype(jnp.float32)) for k, v in outcome_metrics.items()},
@@ -880,6 +881,14 @@ class Env:
         ramp = closing_fingers(info["hold_fingers"], closed, count, e.close_steps)
         fingers = jnp.where(phase == 1, ramp, info["finger_target"])
         return jnp.where(phase > 0, scripted, action), {**info, "finger_target": fingers}
+
+    def _target_gap(self, q):
+        """:func:`fcg.env.rewards.target_gap` of this representation's pose conditions."""
+        r = self.cfg.reward
+        dhj = q["dhj"] if self.representation == "explicit" else None
+        return R.target_gap(
+            q["dpos"], q["dhr"], dhj, r.threshold_position, r.threshold_rotation, r.threshold_joints
+        )
 
     def _outcome(self, reached, q, info):
         """``(success, finished, testing, metrics, info updates)`` of one env's step, given the

@@ -119,6 +119,14 @@ def r_T_constraint(dip, dhr, clearance, lift_required, t_p: float, t_r: float, z
     return ((jnp.asarray(dip) < t_p) & (jnp.asarray(dhr) < t_r) & lifted).astype(jnp.float32)
 
 
+def target_gap(dpos, dhr, dhj, t_p: float, t_r: float, t_j: float):
+    """How many of its tolerances the pose is from r_T's pose conditions: the largest of D/T over
+    them (explicit: D_hp, D_hr, D_hj; constraint: D_ip and D_hr, ``dhj`` None; the lift is not a
+    pose). Below 1 exactly where they all hold, so one number says how near an attempt came."""
+    gap = jnp.maximum(jnp.asarray(dpos) / t_p, jnp.asarray(dhr) / t_r)
+    return gap if dhj is None else jnp.maximum(gap, jnp.asarray(dhj) / t_j)
+
+
 TERMS_EXPLICIT = ("r_hp", "r_hr", "r_hj", "r_reach", "r_hold", "r_orient", "r_MP", "r_T")
 TERMS_CONSTRAINT = ("r_ip", "r_hr", "r_lift", "r_reach", "r_hold", "r_orient", "r_MP", "r_T")
 MAN_TERMS = ("r_reach", "r_hold", "r_orient")

@@ -197,7 +197,7 @@ def evaluate_run(
         )  # fmt: skip
         mine = np.isin(outcome.instance, members)
         results["splits"][name]["closest"] = closest_results(
-            outcome.closest_pos[mine], outcome.closest_rot[mine],
+            outcome.closest_pos[mine], outcome.closest_rot[mine], outcome.closest_gap[mine],
             np.asarray(cat_index)[outcome.instance[mine]], categories,
         )  # fmt: skip
         if sides:

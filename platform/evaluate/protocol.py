@@ -36,6 +36,8 @@ class Attempts:
     pose class (the env's ``info['init_side']``: an index into its ``START_SIDES``; -1 without),
     and the closest approach: the smallest ``metrics['dist/pos']`` of the attempt (m; explicit:
     D_hp, constraint: D_ip) and ``metrics['dist/rot']`` at that step (rad; NaN where the env has
+    none), and the smallest ``metrics['dist/target']`` (:func:`fcg.env.rewards.target_gap`: how
+    many tolerances from r_T's pose the attempt came, all conditions at once; NaN where the env has
     none), so that an attempt that fails says how near it came."""
 
     instance: np.ndarray
@@ -45,6 +47,7 @@ class Attempts:
     start: np.ndarray
     closest_pos: np.ndarray
     closest_rot: np.ndarray
+    closest_gap: np.ndarray
     trace: dict[str, np.ndarray] | None = None  # first batch, first slots: see make_batch_runner
 
     def counts(self, num_instances: int) -> tuple[np.ndarray, np.ndarray]:
@@ -62,7 +65,7 @@ def make_batch_runner(
     record: tuple[int, ...] = (),
 ):
     """A jitted ``rng -> (instance, success, pregrasp, steps, start, closest_pos, closest_rot,
-    trace)`` that plays one attempt per slot (:class:`Attempts` says what each holds); ``act(obs, key)`` gives the actions (the key is for baselines that act at random).
+    closest_gap, trace)`` that plays one attempt per slot (:class:`Attempts` says what each holds); ``act(obs, key)`` gives the actions (the key is for baselines that act at random).
 
     ``record`` (slot indices; envs with ``trace_frame``) also returns the per-step ``trace`` of those
     slots, each array ``[steps, len(record), ...]``: ``env.trace_frame(state, slots)`` of the
@@ -80,11 +83,13 @@ def make_batch_runner(
         instance = state.info["instance_id"]
         start = state.info.get("init_side", jnp.full(n, -1, jnp.int32))
         no = jnp.zeros(n, bool)
-        near = (jnp.full(n, jnp.inf), jnp.full(n, jnp.nan))  # a reset's metrics are zeros (MJX env)
+        has_gap = "dist/target" in state.metrics
+        # a reset's metrics are zeros (MJX env), so the minima start at +inf
+        near = (jnp.full(n, jnp.inf), jnp.full(n, jnp.nan), jnp.full(n, jnp.inf if has_gap else jnp.nan))
         init = (state, no, no, no, jnp.zeros(n, jnp.int32), near)
 
         def body(carry, key):
-            state, finished, success, pregrasp, used, (near_pos, near_rot) = carry
+            state, finished, success, pregrasp, used, (near_pos, near_rot, near_gap) = carry
             action = act(state.obs, key)
             frame = bound.trace_frame(state, slots) if record else None
             state = bound.step(state, action)
@@ -93,17 +98,28 @@ def make_batch_runner(
             reached = state.metrics.get("pregrasp", state.metrics["success"]) > 0.5
             pregrasp = pregrasp | (reached & ~finished)
             used = jnp.where(finished, used, used + 1)
-            # the step's metrics are the attempt's own up to the step that ends it (then a reset's)
-            nearer = ~finished & (state.metrics["dist/pos"] < near_pos)
+            # the step's metrics are the attempt's own up to the step that ends it (then a reset's);
+            # a NaN step's distances are zeroed (MJX env), not near
+            counts = ~finished & ~(state.metrics.get("nan_reset", jnp.zeros(n)) > 0.5)
+            nearer = counts & (state.metrics["dist/pos"] < near_pos)
             near_pos = jnp.where(nearer, state.metrics["dist/pos"], near_pos)
             near_rot = jnp.where(nearer, state.metrics.get("dist/rot", near_rot), near_rot)
+            if has_gap:
+                near_gap = jnp.where(counts, jnp.minimum(state.metrics["dist/target"], near_gap), near_gap)
             if record:
                 outcome = {
                     "success": state.metrics["success"], "done": state.done,
                     "truncated": state.info["truncated"], "reward": state.reward,
                 }  # fmt: skip
                 frame = {**frame, "action": action[slots], **{k: v[slots] for k, v in outcome.items()}}
-            return (state, finished | state.done, success, pregrasp, used, (near_pos, near_rot)), frame
+            return (
+                state,
+                finished | state.done,
+                success,
+                pregrasp,
+                used,
+                (near_pos, near_rot, near_gap),
+            ), frame
 
         (state, finished, success, pregrasp, used, near), trace = jax.lax.scan(
             body, init, jax.random.split(k_act, steps)
@@ -158,8 +174,8 @@ def run_attempts(
         parts.append([np.asarray(x)[keep] for x in outcome])
         if progress is not None:
             progress(b + 1, batches)
-    instance, success, pregrasp, used, start, near_pos, near_rot = (
-        np.concatenate([p[i] for p in parts]) for i in range(7)
+    instance, success, pregrasp, used, start, near_pos, near_rot, near_gap = (
+        np.concatenate([p[i] for p in parts]) for i in range(8)
     )
     return Attempts(
         instance.astype(int),
@@ -169,5 +185,6 @@ def run_attempts(
         start.astype(int),
         near_pos.astype(float),
         near_rot.astype(float),
+        near_gap.astype(float),
         trace,
     )

@@ -19,7 +19,9 @@ as the paper's Tables; a dagger marks cells where the normal approximation is un
 ``by_start`` (attempts from a 'full' placement only) splits the attempts by how the object lay at
 the start (the env's ``START_SIDES``). ``closest`` (:func:`closest_results`) says how near the
 attempts came: per category the median and 10th percentile of each attempt's smallest hand-to-
-grasp distance (m) and the median rotation error at that step (rad; None where the env has none).
+grasp distance (m) and the median rotation error at that step (rad), and the median and 10th
+percentile of each attempt's smallest target gap (:func:`fcg.env.rewards.target_gap`: r_T's pose
+conditions in units of their tolerances, below 1 where they hold); None where the env has none.
 """
 
 from __future__ import annotations
@@ -81,21 +83,28 @@ def start_results(
 
 
 def closest_results(
-    pos: np.ndarray, rot: np.ndarray, category: np.ndarray, categories: list[str]
+    pos: np.ndarray, rot: np.ndarray, gap: np.ndarray, category: np.ndarray, categories: list[str]
 ) -> dict[str, Any]:
     """Per category of ``categories`` (``category``: each attempt's index into it) and for all:
-    ``{"n", "pos_median", "pos_p10", "rot_median"}`` of the attempts' closest approach."""
+    ``{"n", "pos_median", "pos_p10", "rot_median", "gap_median", "gap_p10"}`` of the attempts'
+    closest approach (:class:`fcg.evaluate.protocol.Attempts`; NaNs left out, None where all are)."""
+
+    def finite(x: np.ndarray, mask: np.ndarray, q: float) -> float | None:
+        x = x[mask][np.isfinite(x[mask])]
+        return float(np.percentile(x, q)) if x.size else None
 
     def summary(mask: np.ndarray) -> dict[str, Any]:
-        r = rot[mask][np.isfinite(rot[mask])]
         return {
             "n": int(mask.sum()),
             "pos_median": float(np.median(pos[mask])),
             "pos_p10": float(np.percentile(pos[mask], 10)),
-            "rot_median": float(np.median(r)) if r.size else None,
+            "rot_median": finite(rot, mask, 50),
+            "gap_median": finite(gap, mask, 50),
+            "gap_p10": finite(gap, mask, 10),
         }
 
-    pos, rot, category = np.asarray(pos, float), np.asarray(rot, float), np.asarray(category)
+    pos, rot, gap = (np.asarray(x, float) for x in (pos, rot, gap))
+    category = np.asarray(category)
     out = {name: summary(category == c) for c, name in enumerate(categories) if np.any(category == c)}
     return {**out, "all": summary(np.ones(len(pos), bool))} if len(pos) else out
 
@@ -104,7 +113,8 @@ def _near(near: dict[str, Any] | None) -> str:
     if near is None:
         return "-"
     rot = "" if near["rot_median"] is None else f", {near['rot_median']:.2f} rad"
-    return f"{100 * near['pos_median']:.1f} cm [{100 * near['pos_p10']:.1f}]{rot}"
+    gap = "" if near.get("gap_median") is None else f"; {near['gap_median']:.1f} tol [{near['gap_p10']:.1f}]"
+    return f"{100 * near['pos_median']:.1f} cm [{100 * near['pos_p10']:.1f}]{rot}{gap}"
 
 
 def _label(category: str) -> str:
@@ -187,7 +197,9 @@ def markdown(results: dict[str, Any]) -> str:
         lines += [
             "",
             "Closest approach, per attempt: the smallest hand-to-grasp distance (median over the "
-            "attempts, 10th percentile in brackets) and the rotation error at that step (median):",
+            "attempts, 10th percentile in brackets) and the rotation error at that step (median); "
+            "after the semicolon the smallest target gap, r_T's pose conditions in units of their "
+            "tolerances (max of D/T; below 1 they hold):",
             "",
             "| category | " + " | ".join(columns) + " |",
             "|---|" + "---|" * len(columns),
