@@ -248,6 +248,38 @@ def test_a_run_keeps_its_colour_in_a_panel_where_an_earlier_run_lacks_the_metric
     assert [c.index for c in _group_curves(runs, "env/dist/tilt")] == [1]
 
 
+def test_trailing_mean_by_hand():
+    from fcg.runs.compare import trailing_mean
+
+    np.testing.assert_allclose(trailing_mean([1, 3, 5, 7], 2), [1, 2, 4, 6])
+    np.testing.assert_allclose(trailing_mean([1, 3, 5, 7], 1), [1, 3, 5, 7])
+    np.testing.assert_allclose(trailing_mean([2, np.nan, 4, 6], 3), [2, 2, 3, 5])  # NaN: missing
+    assert np.isnan(trailing_mean([np.nan, np.nan, 1.0], 2)[1]) and trailing_mean([], 3).size == 0
+    np.testing.assert_allclose(trailing_mean([1, 2], 10), [1, 1.5])  # a window past the start
+    with pytest.raises(ValueError, match=">= 1"):
+        trailing_mean([1.0], 0)
+
+
+def test_smoothing_takes_out_an_episodes_saw_tooth_and_keeps_the_raw_rows(registry, config, tmp_path):
+    """A trend under a period-4 saw-tooth (envs that began their episodes at once): the trailing
+    mean over one period is the trend plus a constant lag, the raw rows stay on the curve."""
+    from fcg.runs.compare import _group_curves
+
+    run = registry.create(config, name="saw")
+    trend = np.linspace(1.0, 0.2, 40)
+    tooth = np.tile([0.06, 0.02, -0.02, -0.06], 10)
+    with run.metrics_writer(tensorboard=False) as w:
+        for i in range(40):
+            w.log(i * 100, {"env/dist/pos": float(trend[i] + tooth[i])}, wall_time=i * 2.0)
+    (raw,) = _group_curves([run], "env/dist/pos")
+    (smooth,) = _group_curves([run], "env/dist/pos", smooth=4)
+    assert raw.raw is None and np.abs(np.diff(raw.mean)).max() > 0.05  # the saw-tooth's jumps
+    np.testing.assert_allclose(smooth.raw, raw.mean)
+    lag = 1.5 * (trend[0] - trend[1])  # the window's centre lies 1.5 rows back
+    np.testing.assert_allclose(smooth.mean[3:], trend[3:] + lag, atol=1e-9)
+    assert plot_comparison([run], ["env/dist/pos"], tmp_path / "s.png", smooth=4).stat().st_size > 0
+
+
 def test_compare_without_the_metric_is_an_error(registry, config, tmp_path):
     _make_group(registry, config, "g", 0.05, seeds=1)
     with pytest.raises(RunError, match="none of the runs"):

@@ -191,6 +191,9 @@ def compare(
     metric: list[str] = typer.Option(["train/success"], "--metric", "-m", help="metric key(s) to plot"),
     group: list[str] = typer.Option([], "--group", "-g", help="add every run of this group"),
     out: str = typer.Option(None, "--out", "-o", help="PNG path (default runs/compare-<time>.png)"),
+    smooth: int = typer.Option(
+        1, "--smooth", min=1, help="draw each run's trailing mean over N logged rows (raw rows faint)"
+    ),
     root: str = RootOption,
 ) -> None:
     """PNG of metrics against steps and wall-clock (groups: mean with 95 % band) + final values."""
@@ -206,7 +209,7 @@ def compare(
     if not runs:
         raise RunError("nothing to compare: name runs or --group")
     out_path = Path(out) if out else registry.root / f"compare-{datetime.now():%Y%m%d-%H%M%S}.png"
-    plot_comparison(runs, list(metric), out_path)
+    plot_comparison(runs, list(metric), out_path, smooth=smooth)
     table = Table(title="final values")
     cols = ["id", "name", "group", "step", *metric]
     for col in cols:

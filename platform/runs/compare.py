@@ -2,7 +2,9 @@
 
 Runs that share a ``group`` (seeds of one variant) are resampled onto a common step grid and
 drawn as their mean with a Student-t 95 % confidence band, as in the paper's figures; ungrouped
-runs are drawn as single lines.
+runs are drawn as single lines. ``smooth`` > 1 draws each run's trailing mean over that many
+logged rows (the raw rows of an ungrouped run stay, faint): a run whose envs all began their
+first episode at once logs a saw-tooth with the episode's period that hides the trend.
 """
 
 from __future__ import annotations
@@ -33,6 +35,21 @@ def mean_confidence_interval(samples, confidence: float = 0.95, axis: int = 0):
     return mean, sem * stats.t.ppf(0.5 + confidence / 2, n - 1)
 
 
+def trailing_mean(values, window: int) -> np.ndarray:
+    """Mean of each value and the ``window - 1`` before it (fewer at the start); NaNs count as
+    missing, a window of only NaNs gives NaN."""
+    x = np.asarray(values, dtype=np.float64)
+    if window < 1:
+        raise ValueError(f"smoothing window must be >= 1, got {window}")
+    finite = np.isfinite(x)
+    sums = np.cumsum(np.where(finite, x, 0.0))
+    counts = np.cumsum(finite)
+    lagged = lambda c: np.concatenate([np.zeros(min(window, len(c))), c[:-window]]) if len(c) else c  # noqa: E731
+    n = counts - lagged(counts)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (sums - lagged(sums)) / np.maximum(n, 1), np.nan)
+
+
 @dataclass
 class Curve:
     label: str
@@ -42,9 +59,10 @@ class Curve:
     half_width: np.ndarray | None  # None for a single run
     n_runs: int
     index: int  # the group's place among all the compared groups: its colour in every panel
+    raw: np.ndarray | None = None  # a single run's unsmoothed values where ``mean`` is smoothed
 
 
-def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve]:
+def _group_curves(runs: list[Run], metric: str, points: int = 200, smooth: int = 1) -> list[Curve]:
     groups: dict[str, list[tuple[Run, dict]]] = {}
     for run in runs:
         meta = run.meta()
@@ -59,9 +77,11 @@ def _group_curves(runs: list[Run], metric: str, points: int = 200) -> list[Curve
                 data.append((np.asarray(steps, float), np.asarray(walls, float), np.asarray(values, float)))
         if not data:
             continue
+        raw = data[0][2] if len(data) == 1 and smooth > 1 else None
+        data = [(s, w, trailing_mean(v, smooth)) for s, w, v in data]
         if len(data) == 1:
             s, w, v = data[0]
-            curves.append(Curve(label, s, w, v, None, 1, index))
+            curves.append(Curve(label, s, w, v, None, 1, index, raw))
             continue
         end = min(d[0][-1] for d in data)
         start = max(d[0][0] for d in data)
@@ -97,8 +117,11 @@ def _short_count(value: float) -> str:
     return f"{value:g}"
 
 
-def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title: str | None = None) -> Path:
-    """Write a PNG: one row per metric, columns = against env steps and against wall-clock."""
+def plot_comparison(
+    runs: list[Run], metrics: list[str], out: str | Path, title: str | None = None, smooth: int = 1
+) -> Path:
+    """Write a PNG: one row per metric, columns = against env steps and against wall-clock;
+    ``smooth``: each run's trailing mean over that many logged rows (module docstring)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -109,13 +132,15 @@ def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title:
     fig, axes = plt.subplots(len(metrics), 2, figsize=(11, 3.2 * len(metrics)), squeeze=False)
     any_data = False
     for row, metric in enumerate(metrics):
-        curves = _group_curves(runs, metric)
+        curves = _group_curves(runs, metric, smooth=smooth)
         for col, use_wall in enumerate((False, True)):
             ax = axes[row][col]
             for curve in curves:
                 color = f"C{curve.index % 10}"  # a run without this metric keeps the others' colours
                 x = curve.wall / 60.0 if use_wall else curve.steps
                 label = curve.label + (f" (n={curve.n_runs})" if curve.n_runs > 1 else "")
+                if curve.raw is not None:
+                    ax.plot(x, curve.raw, color=color, lw=0.8, alpha=0.25)
                 ax.plot(x, curve.mean, color=color, label=label, lw=1.6)
                 if curve.half_width is not None:
                     ax.fill_between(x, curve.mean - curve.half_width, curve.mean + curve.half_width,
@@ -134,6 +159,7 @@ def plot_comparison(runs: list[Run], metrics: list[str], out: str | Path, title:
 
         raise RunError(f"none of the runs logged any of: {', '.join(metrics)}")
     default = "run comparison (bands: 95 % CI over runs of a group)" if len(runs) > 1 else "learning curves"
+    default += f", trailing mean over {smooth} logged rows" if smooth > 1 else ""
     fig.suptitle(title or default)
     fig.tight_layout()
     from fcg.utils.atomic import atomic_open
