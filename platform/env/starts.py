@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import jax
 import mujoco
 import numpy as np
 
@@ -119,15 +120,18 @@ def is_ur5e_arm(m: mujoco.MjModel, chain: ArmChain, base_pos, samples: int = 16,
 
     if chain.arm_range.shape != ARM_RANGE.shape or not np.allclose(chain.arm_range, ARM_RANGE, atol=1e-6):
         return False
+    qs = np.random.default_rng(0).uniform(ARM_RANGE[:, 0], ARM_RANGE[:, 1], (samples, 6))
+    # one compiled call for every sample: eager, the chain's ~100 small ops each compile (1.8 s
+    # of a 14 s env build on the CPU, session 23)
+    poses = jax.jit(jax.vmap(kinematics.hand_pose, in_axes=(0, None)))(qs, np.asarray(base_pos, np.float64))
     d = mujoco.MjData(m)
-    for q in np.random.default_rng(0).uniform(ARM_RANGE[:, 0], ARM_RANGE[:, 1], (samples, 6)):
+    for q, pos, rot in zip(qs, *map(np.asarray, poses), strict=True):
         d.qpos[:] = m.qpos0
         d.qpos[chain.arm_qpos] = q
         mujoco.mj_kinematics(m, d)
-        pos, rot = kinematics.hand_pose(np.asarray(q, np.float64), np.asarray(base_pos, np.float64))
         if (
-            np.abs(np.asarray(pos) - d.site_xpos[chain.hand_site]).max() > tol
-            or np.abs(np.asarray(rot) - d.site_xmat[chain.hand_site].reshape(3, 3)).max() > tol
+            np.abs(pos - d.site_xpos[chain.hand_site]).max() > tol
+            or np.abs(rot - d.site_xmat[chain.hand_site].reshape(3, 3)).max() > tol
         ):
             return False
     return True
