@@ -98,6 +98,42 @@ def test_protocol_gives_every_object_exactly_n_attempts():
     assert np.any(moved.closest_pos < start - 0.01) and np.all(moved.closest_pos > 0)
 
 
+class _NanAtThirdStep:
+    """The toy env, whose third step in every slot ends as the MJX env ends a NaN step: done, its
+    distances zeroed (``safe``), ``nan_reset`` set."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def with_shared(self, shared):
+        return self
+
+    def reset(self, rng, stage=0):
+        state = self.env.reset(rng, stage)
+        return state.replace(metrics={**state.metrics, "nan_reset": jnp.zeros(self.env.num_envs)})
+
+    def step(self, state, action):
+        after = self.env.step(state, action)
+        bad = state.info["step"] == 2
+        metrics = {**after.metrics, "dist/pos": jnp.where(bad, 0.0, after.metrics["dist/pos"]),
+                   "nan_reset": bad.astype(jnp.float32)}  # fmt: skip
+        return after.replace(metrics=metrics, done=after.done | bad)
+
+
+def test_a_nan_steps_zeroed_distance_is_not_the_closest_approach():
+    config = load_config("toy")
+    env = ToyReachEnv(config, num_envs=12, mode="eval")
+    act = lambda obs, key: jnp.zeros((obs.shape[0], 11))  # noqa: E731 - stands still
+    out = run_attempts(_NanAtThirdStep(env), act, jax.random.PRNGKey(0), attempts=2, stage=1, steps=10)
+    assert np.all(out.steps == 3)  # every attempt ended at its NaN step
+    k_reset, _ = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 0))
+    start = np.asarray(env.reset(k_reset, 1).metrics["dist/pos"])
+    np.testing.assert_allclose(out.closest_pos, start, rtol=1e-6)  # its first two steps', not 0
+
+
 def test_closest_approach_is_summarised_per_category_and_tabled():
     pos = np.array([0.10, 0.20, 0.30, 0.40, 0.05])
     rot = np.array([0.5, 0.7, 1.0, np.nan, np.nan])
