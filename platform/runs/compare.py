@@ -42,12 +42,12 @@ def trailing_mean(values, window: int) -> np.ndarray:
     if window < 1:
         raise ValueError(f"smoothing window must be >= 1, got {window}")
     finite = np.isfinite(x)
-    sums = np.cumsum(np.where(finite, x, 0.0))
-    counts = np.cumsum(finite)
-    lagged = lambda c: np.concatenate([np.zeros(min(window, len(c))), c[:-window]]) if len(c) else c  # noqa: E731
-    n = counts - lagged(counts)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, (sums - lagged(sums)) / np.maximum(n, 1), np.nan)
+    sums = np.concatenate([[0.0], np.cumsum(np.where(finite, x, 0.0))])  # sums[i]: of the first i
+    counts = np.concatenate([[0], np.cumsum(finite)])
+    end = np.arange(1, len(x) + 1)
+    start = np.maximum(end - window, 0)
+    n = counts[end] - counts[start]
+    return np.where(n > 0, (sums[end] - sums[start]) / np.maximum(n, 1), np.nan)
 
 
 @dataclass
