@@ -75,6 +75,13 @@ def test_table_has_the_papers_layout():
     assert "Wilson" in text and "| drill_02 |" in text
 
 
+def _first_batch_start(env, rng):
+    """The toy env's start distances (``dist/pos``) of run_attempts' first batch with ``rng``,
+    stage 1: its reset key, as make_batch_runner splits it."""
+    k_reset, _ = jax.random.split(jax.random.fold_in(rng, 0))
+    return np.asarray(env.reset(k_reset, 1).metrics["dist/pos"])
+
+
 def test_protocol_gives_every_object_exactly_n_attempts():
     config = load_config("toy", ["env.split=train"])
     env = ToyReachEnv(config, num_envs=12, mode="eval")  # 6 objects, 2 slots each per batch
@@ -88,8 +95,7 @@ def test_protocol_gives_every_object_exactly_n_attempts():
     assert np.all(out.steps == 10)  # nobody ended early
     assert np.all(out.start == -1)  # the toy env has no start pose classes
     # standing still, each attempt's closest approach is where it started (batch 0: the first 12)
-    k_reset, _ = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 0))
-    start = np.asarray(env.reset(k_reset, 1).metrics["dist/pos"])
+    start = _first_batch_start(env, jax.random.PRNGKey(0))
     np.testing.assert_allclose(out.closest_pos[:12], start, rtol=1e-6)
     assert np.all(np.isnan(out.closest_rot)) and np.all(np.isnan(out.closest_gap))  # the toy env has neither
     # moving one way from the same starts, some attempts come nearer than they started
@@ -129,8 +135,7 @@ def test_a_nan_steps_zeroed_distance_is_not_the_closest_approach():
     act = lambda obs, key: jnp.zeros((obs.shape[0], 11))  # noqa: E731 - stands still
     out = run_attempts(_NanAtThirdStep(env), act, jax.random.PRNGKey(0), attempts=2, stage=1, steps=10)
     assert np.all(out.steps == 3)  # every attempt ended at its NaN step
-    k_reset, _ = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 0))
-    start = np.asarray(env.reset(k_reset, 1).metrics["dist/pos"])
+    start = _first_batch_start(env, jax.random.PRNGKey(0))
     np.testing.assert_allclose(out.closest_pos, start, rtol=1e-6)  # its first two steps', not 0
 
 

@@ -100,12 +100,12 @@ def make_batch_runner(
             used = jnp.where(finished, used, used + 1)
             # the step's metrics are the attempt's own up to the step that ends it (then a reset's);
             # a NaN step's distances are zeroed (MJX env), not near
-            counts = ~finished & ~(state.metrics.get("nan_reset", jnp.zeros(n)) > 0.5)
-            nearer = counts & (state.metrics["dist/pos"] < near_pos)
+            measured = ~finished & ~(state.metrics.get("nan_reset", jnp.zeros(n)) > 0.5)
+            nearer = measured & (state.metrics["dist/pos"] < near_pos)
             near_pos = jnp.where(nearer, state.metrics["dist/pos"], near_pos)
             near_rot = jnp.where(nearer, state.metrics.get("dist/rot", near_rot), near_rot)
             if has_gap:
-                near_gap = jnp.where(counts, jnp.minimum(state.metrics["dist/target"], near_gap), near_gap)
+                near_gap = jnp.where(measured, jnp.minimum(state.metrics["dist/target"], near_gap), near_gap)
             if record:
                 outcome = {
                     "success": state.metrics["success"], "done": state.done,
