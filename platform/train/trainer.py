@@ -330,9 +330,9 @@ def train(
         task = progress.add_task("train", total=total_updates, completed=update, info="compiling...")
         try:
             while update < total_updates:
-                before = state
+                before = state if warmup_left else None  # only the warm-up keeps the old state alive
                 state, carry, stats = update_fn(state, carry, jnp.float32(update / total_updates), shared)
-                if warmup_left:  # keep the moments (and what the normalisers saw), not the steps
+                if before is not None:  # keep the moments (and what the normalisers saw), not the steps
                     state, warmup_left = state._replace(params=before.params, lr=before.lr), warmup_left - 1
                 stats = jax.device_get(stats)
                 update += 1
